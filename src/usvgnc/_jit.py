@@ -1,0 +1,17 @@
+"""The one compilation switch of the project.
+
+Every per-step equation (path query, guidance, speed policy, controllers, dynamics) is a
+plain function on numbers decorated with :func:`kernel`. The single-vehicle simulator and
+the batched simulator call the very same compiled functions, so there is one source of
+truth for every equation. Set ``NUMBA_DISABLE_JIT=1`` to run them as plain Python (for
+debugging or coverage).
+"""
+
+import numba
+
+__all__ = ["kernel"]
+
+
+def kernel(fn):
+    """Compile ``fn`` in nopython mode with an on-disk cache (no fastmath: bit-exact IEEE)."""
+    return numba.njit(cache=True, nogil=True)(fn)

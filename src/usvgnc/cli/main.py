@@ -1,0 +1,82 @@
+"""``usvgnc`` command line (SPEC 3.1).
+
+Exit status 0 on success, 2 on bad input with one line naming the file, the key and what
+is wrong (never a traceback).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from usvgnc.errors import USVError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Path-following guidance, control and simulation for USVs.")
+err_console = Console(stderr=True)
+console = Console()
+
+DEFAULT_SCENARIO = {
+    "path": {"kind": "bell", "variant": "paper"},
+    "initial": {"x": -20.0, "y": -25.0, "psi_deg": 60.0, "u": 1.0},
+    "guidance": {"psi_a_deg": 60.0},
+    "speed": {"adaptation": True},
+    "mission": {"end": "reverse", "legs": 3, "final": "circle"},
+    "simulation": {"duration": 600.0},
+}
+"""Built-in default: the paper's bell-shaped path, approached at psi_a = 60 deg, driven
+alternately in opposite directions with speed adaptation (paper Sec. 5, Fig. 9)."""
+
+
+@app.callback()
+def _root() -> None:
+    """Path-following guidance, control and simulation for USVs (Bibuli et al., JFR 2009)."""
+
+
+def _fail(message: str) -> None:
+    err_console.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    raise typer.Exit(code=2)
+
+
+@app.command()
+def simulate(
+    scenario: Annotated[Path | None, typer.Argument(
+        help="Scenario TOML file (SPEC 3.3); omitted: the built-in bell-path demo.")] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("out"),
+) -> None:
+    """Simulate one run: writes trajectory.csv, metrics.json and plot.png into --out."""
+    from usvgnc.experiments.single import run_to_dir
+    from usvgnc.sim.scenario import load_scenario, parse_scenario
+
+    try:
+        if scenario is None:
+            console.print("No scenario given: running the built-in bell-path demo.")
+            sc, base, source = parse_scenario(DEFAULT_SCENARIO, "<built-in>"), None, "built-in"
+        else:
+            sc, base, source = load_scenario(scenario), scenario.parent, str(scenario)
+        with console.status("Simulating (the first run compiles the kernels)..."):
+            metrics = run_to_dir(sc, out, base, source)
+    except USVError as exc:
+        _fail(str(exc))
+    console.print(f"Wrote {out}/trajectory.csv, metrics.json, plot.png")
+    for key in ("max_abs_y1_m", "t_converged_s", "rms_y1_after_convergence_m",
+                "mean_surge_m_s", "distance_along_path_m"):
+        value = metrics.get(key)
+        console.print(f"  {key:<32} {'-' if value is None else f'{value:.3f}'}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        err_console.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+"""Dynamic (inner-loop) controllers of the dual-loop architecture (paper Sec. 3.1, Fig. 2).
+
+Both are model-based PI controllers with feedforward from the design model of eqs. 5-6,
+designed by pole placement on the linearisation about the reference and gain-scheduled so
+that the closed-loop characteristic equation stays put across speed.
+
+Surge (eq. 5): the input is the effective thrust ``T = n^2 (1 + k_nndd delta^2)``, which
+enters eq. 5 linearly. With ``f(u) = k_u u + k_uu u^2``::
+
+    T = -f(u*) + Kp e + Ki int(e),   e = u* - u_r
+    m_u e'' + (Kp - f'(u*)) e' + Ki e = 0   ->  Kp = 2 zeta_u omega_u m_u + f'(u*),
+                                                Ki = omega_u^2 m_u
+    n = sqrt(T / (1 + k_nndd delta^2)),  n in [n_min, n_max]
+
+Yaw rate (eq. 6): the input is the steering torque ``tau = n^2 delta``; with
+``g(r) = k_r r + k_rr r|r| + k_n n^2``::
+
+    tau = -g(r*) + Kp e + Ki int(e),   e = r* - r
+    Kp = 2 zeta_r omega_r I_r + g'(r*),  Ki = omega_r^2 I_r,  delta = tau / n^2
+
+Dividing by ``n^2`` is the gain scheduling on ``n``: the rudder gains grow as the
+propeller slows, as the paper notes for Figs. 11-12 ("at lower n, higher rudder angles are
+required for obtaining the same yaw rate"). Saturations are applied in the ``T`` and
+``tau`` spaces, with conditional-integration anti-windup (:func:`~usvgnc.control.pi.pi_step`).
+"""
+
+import math
+from typing import NamedTuple
+
+from usvgnc._jit import kernel
+from usvgnc.control.pi import pi_step
+
+__all__ = ["ControllerParams", "surge_control", "yaw_rate_control"]
+
+_N2_STEER_MIN = 1e-4
+"""Below this n^2 the rudder has no authority (eq. 6): hold it centred."""
+
+
+class ControllerParams(NamedTuple):
+    """Design model, closed-loop poles and limits of the dynamic controllers.
+
+    Attributes
+    ----------
+    m_u, k_u, k_uu, k_nndd, I_r, k_r, k_rr, k_n : float
+        Design model (eqs. 5-6), normally the identified vehicle model.
+    omega_u : float, rad/s, > 0
+        Natural frequency of the surge loop.
+    zeta_u : float, > 0
+        Damping ratio of the surge loop.
+    omega_r : float, rad/s, > 0
+        Natural frequency of the yaw-rate loop.
+    zeta_r : float, > 0
+        Damping ratio of the yaw-rate loop.
+    delta_max : float, rad
+        Rudder limit used for the torque saturation.
+    n_min, n_max : float
+        Propeller range while underway.
+    r_ref_max : float, rad/s
+        Yaw-rate reference limit (the vehicle's practical maximum turn rate).
+    """
+
+    m_u: float
+    k_u: float
+    k_uu: float
+    k_nndd: float
+    I_r: float
+    k_r: float
+    k_rr: float
+    k_n: float
+    omega_u: float
+    zeta_u: float
+    omega_r: float
+    zeta_r: float
+    delta_max: float
+    n_min: float
+    n_max: float
+    r_ref_max: float
+
+
+@kernel
+def surge_control(cp, u_ref, u, delta, integral, dt):
+    """PI surge controller -> propeller rate ``n``. ``u_ref <= 0`` stops the propellers.
+
+    Returns ``(n, integral)``.
+    """
+    if u_ref <= 0.0:
+        return 0.0, 0.0
+    f_ref = cp.k_u * u_ref + cp.k_uu * u_ref * u_ref
+    f_slope = cp.k_u + 2.0 * cp.k_uu * u_ref
+    kp = max(2.0 * cp.zeta_u * cp.omega_u * cp.m_u + f_slope, 0.0)
+    ki = cp.omega_u * cp.omega_u * cp.m_u
+    eff = max(1.0 + cp.k_nndd * delta * delta, 0.1)
+    thrust, integral = pi_step(kp, ki, -f_ref, u_ref - u, integral, dt,
+                               cp.n_min * cp.n_min * eff, cp.n_max * cp.n_max * eff)
+    return math.sqrt(thrust / eff), integral
+
+
+@kernel
+def yaw_rate_control(cp, r_ref, r, n, integral, dt):
+    """PI yaw-rate controller -> rudder angle ``delta``, gain-scheduled on ``n``.
+
+    ``r_ref`` is limited to ``+-r_ref_max`` first. Returns ``(delta, integral, r_cmd)``.
+    """
+    r_cmd = min(max(r_ref, -cp.r_ref_max), cp.r_ref_max)
+    n2 = n * n
+    if n2 < _N2_STEER_MIN:
+        return 0.0, integral, r_cmd
+    g_ref = cp.k_r * r_cmd + cp.k_rr * r_cmd * abs(r_cmd) + cp.k_n * n2
+    g_slope = cp.k_r + 2.0 * cp.k_rr * abs(r_cmd)
+    kp = max(2.0 * cp.zeta_r * cp.omega_r * cp.I_r + g_slope, 0.0)
+    ki = cp.omega_r * cp.omega_r * cp.I_r
+    tau_max = n2 * cp.delta_max
+    tau, integral = pi_step(kp, ki, -g_ref, r_cmd - r, integral, dt, -tau_max, tau_max)
+    return tau / n2, integral, r_cmd

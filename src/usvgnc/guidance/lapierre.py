@@ -1,0 +1,115 @@
+"""Virtual-target Lyapunov path-following law (paper Sec. 3.2, eqs. 7-9).
+
+The target point P(s) moves along the path with its own dynamics (eq. 9), which removes
+the singularity of the closest-point projection. With the errors of the Serret-Frenet
+frame at P,
+
+    s1 =  cos(psi_f)(x - x_P) + sin(psi_f)(y - y_P)
+    y1 = -sin(psi_f)(x - x_P) + cos(psi_f)(y - y_P)
+    beta = chi - psi_f,   chi = atan2(y', x')  (course over ground)
+
+the approach angle (eq. 7) and the kinematic control (eqs. 8, 9) are
+
+    phi(y1) = -psi_a tanh(k_phi y1)
+    r*      = (1 / eta) [phi' - k1 (beta - phi) + c_c(s) s']
+    s'      = U cos(beta) + k2 s1
+
+with ``phi' = dphi/dy1 * y1'``, ``y1' = -c_c s' s1 + U sin(beta)`` (paper Sec. 2.2) and
+``eta = 1`` (current neglected, as on Charlie) or, from a known current (eq. 2),
+
+    eta = u_r^2 / U^2 + u_r / U^2 (x_c' cos psi + y_c' sin psi).
+
+The angle error ``beta - phi`` is wrapped to (-pi, pi], so a vehicle heading away from the
+path turns the short way round. ``V = (beta - phi)^2 / 2`` then obeys ``V' = -2 k1 V``
+under perfect yaw-rate tracking.
+"""
+
+import math
+from typing import NamedTuple
+
+from usvgnc._jit import kernel
+from usvgnc.geo.angles import wrap_angle
+from usvgnc.paths.core import path_point
+
+__all__ = ["LapierreGains", "course_over_ground", "lapierre_law", "path_errors"]
+
+_U_COURSE_MIN = 0.05
+"""Below this ground speed (m/s) the course is ill-defined: use the heading instead."""
+
+_ETA_MIN = 0.1
+"""Floor of eta in eq. 8: the paper requires current < surge, so eta stays positive."""
+
+
+class LapierreGains(NamedTuple):
+    """Gains of eqs. 7-9 (paper values: k1 = 0.2, k2 = 1.0, k_phi = 0.3, psi_a = 30..90 deg).
+
+    Attributes
+    ----------
+    k1 : float, 1/s, >= 0
+        Convergence rate of ``beta`` to ``phi`` (eq. 8).
+    k2 : float, 1/s, > 0
+        Virtual-target gain (eq. 9).
+    k_phi : float, 1/m, > 0
+        Shape of the approach-angle tanh (eq. 7).
+    psi_a : float, rad, in (0, pi/2]
+        Asymptotic approach angle (eq. 7).
+    use_current : bool
+        Compute eta from the (estimated) current; False is the paper's eta = 1.
+    """
+
+    k1: float
+    k2: float
+    k_phi: float
+    psi_a: float
+    use_current: bool
+
+
+@kernel
+def course_over_ground(nav):
+    """Ground speed ``U`` (m/s) and course ``chi`` (rad); the heading when nearly still."""
+    U = math.hypot(nav.vx, nav.vy)
+    if U < _U_COURSE_MIN:
+        return U, nav.psi
+    return U, math.atan2(nav.vy, nav.vx)
+
+
+@kernel
+def path_errors(nav, xp, yp, psi_f):
+    """Along- and cross-track errors ``(s1, y1)`` of the vehicle in the frame at P (m)."""
+    dx = nav.x - xp
+    dy = nav.y - yp
+    cf = math.cos(psi_f)
+    sf = math.sin(psi_f)
+    return cf * dx + sf * dy, -sf * dx + cf * dy
+
+
+@kernel
+def _eta(nav, U):
+    """Eq. 2: rate factor between heading rate and course rate, floored at ``_ETA_MIN``."""
+    if U < _U_COURSE_MIN:
+        return 1.0
+    eta = (nav.u * nav.u + nav.u * (nav.current_n * math.cos(nav.psi)
+                                    + nav.current_e * math.sin(nav.psi))) / (U * U)
+    return max(eta, _ETA_MIN)
+
+
+@kernel
+def lapierre_law(gains, nav, path, sigma, direction, hint):
+    """Evaluate eqs. 7-9 at the virtual target ``sigma`` (traversal abscissa, m).
+
+    Returns ``(r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint)``: the reference yaw rate
+    (rad/s), the target speed (m/s), the errors and the segment index to cache. The caller
+    integrates ``s_dot`` (see :mod:`usvgnc.guidance.mission`).
+    """
+    xp, yp, psi_f, c_c, _g_c, hint = path_point(path, sigma, direction, hint)
+    s1, y1 = path_errors(nav, xp, yp, psi_f)
+    U, chi = course_over_ground(nav)
+    beta = wrap_angle(chi - psi_f)
+    th = math.tanh(gains.k_phi * y1)
+    phi = -gains.psi_a * th
+    s_dot = U * math.cos(beta) + gains.k2 * s1
+    y1_dot = -c_c * s_dot * s1 + U * math.sin(beta)
+    phi_dot = -gains.psi_a * gains.k_phi * (1.0 - th * th) * y1_dot
+    eta = _eta(nav, U) if gains.use_current else 1.0
+    r_ref = (phi_dot - gains.k1 * wrap_angle(beta - phi) + c_c * s_dot) / eta
+    return r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint

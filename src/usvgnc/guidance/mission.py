@@ -1,0 +1,163 @@
+"""Guidance step: virtual-target law + speed policy + behaviour at the path ends.
+
+The virtual target abscissa is integrated from eq. 9 and constrained to ``[0, s_max]``
+(paper Sec. 3.2, "Behavior at path beginning and end"). Holding ``s`` at 0 makes the
+vehicle approach the start along the start tangent, which is safe; holding it at
+``s_max`` would make it run on along the end tangent, which is not. When the target reaches
+``s_max`` a path-end action is taken instead:
+
+- ``END_STOP``: propellers off (``u* = 0``, ``r* = 0``); the boat coasts to rest.
+- ``END_CIRCLE``: the paper's safety manoeuvre, constant yaw rate at low speed.
+- ``END_REVERSE``: the path is driven back from end to start (the paper's trials), for
+  ``legs`` traversals in all; then the ``final`` action (stop or circle).
+- ``END_LOOP``: a closed path is followed round again without a jump; an open path is
+  restarted at its beginning. ``legs`` traversals, then ``final``.
+
+``legs = 0`` means "no limit" for reverse and loop.
+"""
+
+from typing import NamedTuple
+
+from usvgnc._jit import kernel
+from usvgnc.guidance.lapierre import lapierre_law
+from usvgnc.guidance.speed import adapted_speed
+from usvgnc.guidance.types import GuidanceErrors
+from usvgnc.paths.core import max_abs_curvature
+
+__all__ = [
+    "END_CIRCLE",
+    "END_LOOP",
+    "END_REVERSE",
+    "END_STOP",
+    "MODE_CIRCLE",
+    "MODE_FOLLOW",
+    "MODE_STOP",
+    "GuidanceState",
+    "MissionParams",
+    "guidance_step",
+    "initial_guidance_state",
+]
+
+END_STOP = 0
+END_CIRCLE = 1
+END_REVERSE = 2
+END_LOOP = 3
+
+MODE_FOLLOW = 0
+MODE_CIRCLE = 1
+MODE_STOP = 2
+
+
+class MissionParams(NamedTuple):
+    """What to do at the path end.
+
+    Attributes
+    ----------
+    end : int
+        One of ``END_STOP``, ``END_CIRCLE``, ``END_REVERSE``, ``END_LOOP``.
+    legs : int, >= 0
+        Path traversals before the final action (reverse, loop); 0 = unlimited.
+    final : int
+        ``END_STOP`` or ``END_CIRCLE``: the action after the last leg.
+    circle_r : float, rad/s
+        Yaw rate of the safety manoeuvre (positive: clockwise).
+    circle_u : float, m/s
+        Surge of the safety manoeuvre.
+    """
+
+    end: int
+    legs: int
+    final: int
+    circle_r: float
+    circle_u: float
+
+
+class GuidanceState(NamedTuple):
+    """State of the guidance: virtual target, traversal, cached segment indices, mode."""
+
+    sigma: float
+    direction: int
+    hint: int
+    hint_a: int
+    hint_b: int
+    leg: int
+    mode: int
+
+
+def initial_guidance_state(sigma0: float = 0.0, direction: int = 1) -> GuidanceState:
+    """Guidance state with the target at traversal abscissa ``sigma0`` (m), first leg."""
+    return GuidanceState(float(sigma0), int(direction), 0, 0, 0, 1, MODE_FOLLOW)
+
+
+@kernel
+def _end_mode(action):
+    return MODE_STOP if action == END_STOP else MODE_CIRCLE
+
+
+@kernel
+def _advance_target(mission, path, st, sigma_new, hint, hint_a, hint_b):
+    """Integrate and constrain the target; apply the end action when it reaches s_max."""
+    L = path.length
+    if sigma_new < 0.0:
+        sigma_new = 0.0
+    if sigma_new < L:
+        return GuidanceState(sigma_new, st.direction, hint, hint_a, hint_b, st.leg, st.mode)
+    more_legs = mission.legs == 0 or st.leg < mission.legs
+    if mission.end == END_LOOP and more_legs:
+        sigma_next = sigma_new - L if path.closed else 0.0
+        return GuidanceState(sigma_next, st.direction, hint, hint_a, hint_b, st.leg + 1,
+                             MODE_FOLLOW)
+    if mission.end == END_REVERSE and more_legs:
+        return GuidanceState(0.0, -st.direction, hint, hint_a, hint_b, st.leg + 1,
+                             MODE_FOLLOW)
+    action = mission.end if mission.end <= END_CIRCLE else mission.final
+    return GuidanceState(L, st.direction, hint, hint_a, hint_b, st.leg, _end_mode(action))
+
+
+@kernel
+def guidance_step(gains, speed, mission, st, nav, path, dt):
+    """One guidance period: eqs. 7-11 and the path-end logic.
+
+    Parameters
+    ----------
+    gains : LapierreGains
+    speed : SpeedParams
+    mission : MissionParams
+    st : GuidanceState
+    nav : NavSolution
+        Vehicle state as known to guidance (true or estimated).
+    path : PathArrays
+    dt : float, s, > 0
+        Guidance period, the step of the virtual-target integration.
+
+    Returns
+    -------
+    (GuidanceState, u_ref, r_ref, GuidanceErrors)
+        ``u_ref`` (m/s) and ``r_ref`` (rad/s) are unsaturated references.
+    """
+    if dt <= 0.0:
+        raise ValueError("guidance_step: dt must be > 0")
+    r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint = lapierre_law(
+        gains, nav, path, st.sigma, st.direction, st.hint)
+    if st.mode == MODE_STOP:
+        err = GuidanceErrors(st.sigma, 0.0, s1, y1, beta, phi, c_c, psi_f)
+        return (GuidanceState(st.sigma, st.direction, hint, st.hint_a, st.hint_b, st.leg,
+                              st.mode), 0.0, 0.0, err)
+    if st.mode == MODE_CIRCLE:
+        err = GuidanceErrors(st.sigma, 0.0, s1, y1, beta, phi, c_c, psi_f)
+        return (GuidanceState(st.sigma, st.direction, hint, st.hint_a, st.hint_b, st.leg,
+                              st.mode), mission.circle_u, mission.circle_r, err)
+    hint_a = st.hint_a
+    hint_b = st.hint_b
+    c_max = 0.0
+    if speed.adaptation:
+        c_max, hint_a, hint_b = max_abs_curvature(
+            path, st.sigma, st.sigma + speed.horizon, st.direction, hint_a, hint_b)
+    u_ref = adapted_speed(speed, r_ref, c_max)
+    new = _advance_target(mission, path, st, st.sigma + s_dot * dt, hint, hint_a, hint_b)
+    err = GuidanceErrors(st.sigma, s_dot, s1, y1, beta, phi, c_c, psi_f)
+    if new.mode != MODE_FOLLOW:
+        u_ref = 0.0 if new.mode == MODE_STOP else mission.circle_u
+        r_ref = 0.0 if new.mode == MODE_STOP else mission.circle_r
+    return new, u_ref, r_ref, err
+

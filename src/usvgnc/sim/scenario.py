@@ -1,0 +1,297 @@
+"""Scenario files (SPEC 3.3): validated TOML configuration of one simulated run.
+
+Every key has a documented default except ``[path]``; unknown keys are errors. Degrees
+appear only here, in keys suffixed ``_deg`` (or ``_deg_s`` for rates); everything is
+converted to SI radians when the run is built. Validation errors become one
+:class:`~usvgnc.errors.ConfigError` line naming the file, the dotted key and the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path as FsPath
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from usvgnc.errors import ConfigError, PathError
+from usvgnc.paths import builders
+from usvgnc.paths.core import Path
+from usvgnc.paths.io import load_path_file
+
+__all__ = ["Scenario", "build_path", "load_scenario", "parse_scenario"]
+
+Point = tuple[float, float]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class VehicleParamsOverride(_Section):
+    """Optional overrides of the Charlie coefficients (see ``docs/charlie-model.md``)."""
+
+    m_u: float | None = Field(None, gt=0, description="surge inertia (normalised)")
+    k_u: float | None = Field(None, le=0, description="linear surge drag")
+    k_uu: float | None = Field(None, le=0, description="quadratic surge drag")
+    k_nndd: float | None = Field(None, le=0, description="rudder resistance")
+    I_r: float | None = Field(None, gt=0, description="yaw inertia (normalised)")
+    k_r: float | None = Field(None, le=0, description="linear yaw drag")
+    k_rr: float | None = Field(None, le=0, description="quadratic yaw drag")
+    k_n: float | None = Field(None, description="yaw asymmetry")
+    delta_max_deg: float | None = Field(None, gt=0, le=60, description="rudder limit (deg)")
+    delta_rate_max_deg_s: float | None = Field(None, gt=0, description="rudder rate (deg/s)")
+    n_min: float | None = Field(None, gt=0, description="minimum propeller rate underway")
+    n_max: float | None = Field(None, gt=0, description="maximum propeller rate")
+    k_v: float | None = Field(None, ge=0, description="leeway gain (s)")
+    tau_v: float | None = Field(None, gt=0, description="leeway time constant (s)")
+
+
+class VehicleSection(_Section):
+    """``[vehicle]``: the plant."""
+
+    model: Literal["charlie"] = "charlie"
+    sway: bool = Field(False, description="enable the leeway (sway) model")
+    params: VehicleParamsOverride = VehicleParamsOverride()
+
+
+class InitialSection(_Section):
+    """``[initial]``: initial state; position and heading default to the path start."""
+
+    x: float | None = Field(None, description="north (m); default: path start")
+    y: float | None = Field(None, description="east (m); default: path start")
+    psi_deg: float | None = Field(None, description="heading (deg); default: path tangent")
+    u: float = Field(1.0, ge=0, le=3, description="surge relative to water (m/s)")
+
+
+class CurrentSection(_Section):
+    """``[current]``: constant sea current (m/s)."""
+
+    north: float = Field(0.0, ge=-2, le=2)
+    east: float = Field(0.0, ge=-2, le=2)
+
+
+class LinePath(_Section):
+    kind: Literal["line"]
+    points: tuple[Point, Point]
+
+
+class PointsPath(_Section):
+    kind: Literal["points"]
+    points: list[Point] = Field(min_length=2)
+
+
+class PolylinePath(_Section):
+    kind: Literal["polyline"]
+    points: list[Point] = Field(min_length=2)
+    turn_radius: float = Field(10.0, gt=0, description="corner radius (m)")
+
+
+class SplinePath(_Section):
+    kind: Literal["spline"]
+    points: list[Point] = Field(min_length=2)
+
+
+class ArcPath(_Section):
+    kind: Literal["arc"]
+    center: Point
+    radius: float = Field(gt=0, description="m")
+    start_deg: float = Field(0.0, description="bearing of the start point from the centre")
+    sweep_deg: float = Field(description="swept angle, positive clockwise (deg)")
+
+    @model_validator(mode="after")
+    def _nonzero_sweep(self):
+        if self.sweep_deg == 0.0:
+            raise ValueError("sweep_deg must be non-zero")
+        return self
+
+
+class BellPath(_Section):
+    kind: Literal["bell"]
+    variant: Literal["paper", "sharp"] = "paper"
+    origin: Point = (0.0, 0.0)
+    heading_deg: float = 0.0
+
+
+class FilePath(_Section):
+    kind: Literal["file"]
+    file: str
+    origin: Point | None = Field(None, description="[lat, lon] of the NED origin (deg)")
+    turn_radius: float = Field(10.0, gt=0, description="corner radius for waypoint lists (m)")
+
+
+PathSection = Annotated[
+    LinePath | PointsPath | PolylinePath | SplinePath | ArcPath | BellPath | FilePath,
+    Field(discriminator="kind"),
+]
+
+
+class GuidanceSection(_Section):
+    """``[guidance]``: the virtual-target law (paper eqs. 7-9)."""
+
+    law: Literal["lapierre"] = "lapierre"
+    k1: float = Field(0.2, ge=0, description="1/s")
+    k2: float = Field(1.0, gt=0, description="1/s")
+    k_phi: float = Field(0.3, gt=0, description="1/m")
+    psi_a_deg: float = Field(60.0, gt=0, le=90)
+    use_current: bool = Field(False, description="eta from the current in eq. 8 (else 1)")
+    rate_hz: float = Field(10.0, gt=0, le=1000, description="guidance rate")
+
+
+class SpeedSection(_Section):
+    """``[speed]``: heuristic speed adaptation (paper eqs. 10-11)."""
+
+    u_bar: float = Field(1.0, gt=0, le=3, description="desired surge (m/s)")
+    adaptation: bool = True
+    u_min: float = Field(0.6, gt=0, description="m/s")
+    u_max: float = Field(1.0, gt=0, description="m/s")
+    horizon: float = Field(15.0, ge=0, description="curvature preview h (m)")
+    r_sat_deg_s: float = Field(7.5, gt=0, description="r* at which eq. 10 gives u_min")
+    k_u: float = Field(20.0, ge=0, description="curvature sensitivity of eq. 11 (m)")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.u_min < self.u_max:
+            raise ValueError(f"u_min ({self.u_min}) must be < u_max ({self.u_max})")
+        if self.u_bar < self.u_min:
+            raise ValueError(f"u_bar ({self.u_bar}) must be >= u_min ({self.u_min})")
+        return self
+
+
+class ControlSection(_Section):
+    """``[control]``: closed-loop poles and limits of the dynamic controllers."""
+
+    omega_u: float = Field(0.5, gt=0, description="surge loop natural frequency (rad/s)")
+    zeta_u: float = Field(1.0, gt=0)
+    omega_r: float = Field(1.0, gt=0, description="yaw-rate loop natural frequency (rad/s)")
+    zeta_r: float = Field(0.9, gt=0)
+    yaw_rate_limit_deg_s: float = Field(7.5, gt=0, le=90, description="|r*| limit")
+
+
+class NavigationSection(_Section):
+    """``[navigation]``: ``ideal`` feeds the true state to guidance and control."""
+
+    mode: Literal["ideal"] = "ideal"
+
+
+class MissionSection(_Section):
+    """``[mission]``: what happens at the path end."""
+
+    end: Literal["stop", "circle", "reverse", "loop"] = "circle"
+    legs: int = Field(1, ge=0, description="path traversals for reverse/loop (0: no limit)")
+    final: Literal["stop", "circle"] = Field("circle", description="after the last leg")
+    circle_yaw_rate_deg_s: float = Field(6.0, description="safety manoeuvre yaw rate")
+    circle_speed: float = Field(0.6, gt=0, description="safety manoeuvre surge (m/s)")
+
+    @model_validator(mode="after")
+    def _legs(self):
+        if self.legs != 1 and self.end in ("stop", "circle"):
+            raise ValueError(f"legs = {self.legs} needs end = 'reverse' or 'loop'")
+        return self
+
+
+class SimulationSection(_Section):
+    """``[simulation]``: integration settings."""
+
+    duration: float = Field(300.0, gt=0, le=86400, description="s")
+    dt: float = Field(0.1, gt=0, le=1.0, description="integration step (s)")
+    seed: int = Field(1, ge=0)
+
+
+class Scenario(_Section):
+    """A whole scenario file."""
+
+    vehicle: VehicleSection = VehicleSection()
+    initial: InitialSection = InitialSection()
+    current: CurrentSection = CurrentSection()
+    path: PathSection
+    guidance: GuidanceSection = GuidanceSection()
+    speed: SpeedSection = SpeedSection()
+    control: ControlSection = ControlSection()
+    navigation: NavigationSection = NavigationSection()
+    mission: MissionSection = MissionSection()
+    simulation: SimulationSection = SimulationSection()
+
+    @model_validator(mode="after")
+    def _rates(self):
+        ratio = 1.0 / (self.guidance.rate_hz * self.simulation.dt)
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"guidance.rate_hz = {self.guidance.rate_hz} must divide 1/simulation.dt "
+                f"= {1.0 / self.simulation.dt:g} Hz")
+        return self
+
+
+def _format_error(source: str, exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    # Drop pydantic's union tags (e.g. 'line') from paths like path.line.points.
+    parts = [str(p) for p in err["loc"]]
+    if len(parts) >= 2 and parts[0] == "path" and parts[1] in _PATH_KINDS:
+        parts.pop(1)
+    loc = ".".join(parts) or "(top level)"
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "missing":
+        msg = "missing required key"
+    elif isinstance(err.get("input"), str | int | float | bool):
+        msg = f"{msg} (got {err['input']!r})"
+    return f"{source}: {loc}: {msg}"
+
+
+_PATH_KINDS = ("line", "points", "polyline", "spline", "arc", "bell", "file")
+
+
+def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:
+    """Validate a scenario mapping; raise :class:`ConfigError` with one line on error."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(source, exc)) from None
+
+
+def load_scenario(file: str | FsPath) -> Scenario:
+    """Read and validate a TOML scenario file."""
+    file = FsPath(file)
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{file}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{file}: cannot read ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{file}: invalid TOML: {exc}") from None
+    return parse_scenario(data, str(file))
+
+
+def build_path(section, base_dir: FsPath | None = None, source: str = "<scenario>") -> Path:
+    """Build the :class:`Path` of a ``[path]`` section (files relative to ``base_dir``)."""
+    try:
+        return _build_path(section, base_dir)
+    except PathError as exc:
+        raise ConfigError(f"{source}: path: {_strip_prefix(str(exc))}") from None
+
+
+def _strip_prefix(msg: str) -> str:
+    return msg[len("path: "):] if msg.startswith("path: ") else msg
+
+
+def _build_path(p, base_dir: FsPath | None) -> Path:
+    if p.kind == "line":
+        return builders.line(p.points[0], p.points[1])
+    if p.kind == "points":
+        return Path.from_points(p.points)
+    if p.kind == "polyline":
+        return builders.polyline(p.points, p.turn_radius)
+    if p.kind == "spline":
+        return builders.spline(p.points)
+    if p.kind == "arc":
+        return builders.arc(p.center, p.radius, math.radians(p.start_deg),
+                            math.radians(p.sweep_deg))
+    if p.kind == "bell":
+        return builders.bell(p.variant, origin=p.origin, heading_rad=math.radians(p.heading_deg))
+    file = FsPath(p.file)
+    if not file.is_absolute() and base_dir is not None:
+        file = base_dir / file
+    return load_path_file(file, origin=p.origin, turn_radius_m=p.turn_radius)

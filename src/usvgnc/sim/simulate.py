@@ -1,0 +1,141 @@
+"""Single-vehicle simulator: a validated scenario in, a trajectory out.
+
+This is a thin shell over the compiled :func:`usvgnc.sim.kernel.run_closed_loop`; it
+turns the edge configuration (degrees, names) into SI parameter records and back into
+named columns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from usvgnc.control.dynamic import ControllerParams
+from usvgnc.geo.angles import wrap_angle
+from usvgnc.guidance.lapierre import LapierreGains
+from usvgnc.guidance.mission import (
+    END_CIRCLE,
+    END_LOOP,
+    END_REVERSE,
+    END_STOP,
+    MissionParams,
+    initial_guidance_state,
+)
+from usvgnc.guidance.speed import SpeedParams
+from usvgnc.paths.core import Path
+from usvgnc.sim.kernel import (
+    COLUMNS,
+    SimParams,
+    SimState,
+    allocate_record,
+    empty_errors,
+    run_closed_loop,
+)
+from usvgnc.sim.scenario import Scenario, build_path
+from usvgnc.vehicles.charlie import (
+    CHARLIE_DEFAULT,
+    CharlieParams,
+    VehicleState,
+    steady_n_for_surge,
+)
+
+__all__ = ["SimResult", "build_sim", "simulate"]
+
+_END_CODES = {"stop": END_STOP, "circle": END_CIRCLE, "reverse": END_REVERSE, "loop": END_LOOP}
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated run: named trajectory columns (SI, NED), the path and the scenario."""
+
+    columns: dict[str, np.ndarray]
+    path: Path
+    scenario: Scenario
+    params: SimParams = field(repr=False)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time (s)."""
+        return self.columns["t"]
+
+    @property
+    def dt(self) -> float:
+        """Integration step (s)."""
+        return self.params.dt
+
+    def __len__(self) -> int:
+        return int(self.columns["t"].size)
+
+
+def vehicle_params(sc: Scenario) -> CharlieParams:
+    """Charlie coefficients: defaults with the scenario's ``[vehicle.params]`` overrides."""
+    over = sc.vehicle.params.model_dump(exclude_none=True)
+    if "delta_max_deg" in over:
+        over["delta_max"] = math.radians(over.pop("delta_max_deg"))
+    if "delta_rate_max_deg_s" in over:
+        over["delta_rate_max"] = math.radians(over.pop("delta_rate_max_deg_s"))
+    return CHARLIE_DEFAULT._replace(sway=sc.vehicle.sway, **over)
+
+
+def controller_params(sc: Scenario, vp: CharlieParams) -> ControllerParams:
+    """Dynamic controllers designed on the vehicle model itself (the identified model)."""
+    c = sc.control
+    return ControllerParams(
+        m_u=vp.m_u, k_u=vp.k_u, k_uu=vp.k_uu, k_nndd=vp.k_nndd,
+        I_r=vp.I_r, k_r=vp.k_r, k_rr=vp.k_rr, k_n=vp.k_n,
+        omega_u=c.omega_u, zeta_u=c.zeta_u, omega_r=c.omega_r, zeta_r=c.zeta_r,
+        delta_max=vp.delta_max, n_min=vp.n_min, n_max=vp.n_max,
+        r_ref_max=math.radians(c.yaw_rate_limit_deg_s),
+    )
+
+
+def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scenario>"):
+    """Build ``(SimParams, Path, SimState)`` from a validated scenario."""
+    path = build_path(sc.path, base_dir, source)
+    vp = vehicle_params(sc)
+    g = sc.guidance
+    gains = LapierreGains(g.k1, g.k2, g.k_phi, math.radians(g.psi_a_deg), g.use_current)
+    s = sc.speed
+    speed = SpeedParams(s.u_bar, s.u_min, s.u_max, math.radians(s.r_sat_deg_s), s.k_u,
+                        s.horizon, s.adaptation)
+    m = sc.mission
+    mission = MissionParams(_END_CODES[m.end], m.legs, _END_CODES[m.final],
+                            math.radians(m.circle_yaw_rate_deg_s), m.circle_speed)
+    dt = sc.simulation.dt
+    every = round(1.0 / (g.rate_hz * dt))
+    sp = SimParams(vp, controller_params(sc, vp), gains, speed, mission,
+                   sc.current.north, sc.current.east, dt, every)
+    return sp, path, initial_state(sc, path, vp)
+
+
+def initial_state(sc: Scenario, path: Path, vp: CharlieParams) -> SimState:
+    """Initial state: scenario values, defaulting to the path start and its tangent.
+
+    The virtual target starts at the projection of the initial position on the path.
+    """
+    start = path.at(0.0)
+    ini = sc.initial
+    x = start.x if ini.x is None else ini.x
+    y = start.y if ini.y is None else ini.y
+    psi = start.psi_f if ini.psi_deg is None else wrap_angle(math.radians(ini.psi_deg))
+    n0 = min(max(steady_n_for_surge(vp, ini.u), vp.n_min), vp.n_max)
+    veh = VehicleState(x, y, psi, ini.u, 0.0, 0.0, 0.0, n0)
+    gui = initial_guidance_state(path.project(x, y))
+    return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0)
+
+
+def simulate(sc: Scenario, base_dir: FsPath | None = None,
+             source: str = "<scenario>") -> SimResult:
+    """Run one scenario; rows at ``t = 0, dt, ..., duration``."""
+    sp, path, st = build_sim(sc, base_dir, source)
+    n_rows = round(sc.simulation.duration / sc.simulation.dt) + 1
+    out = allocate_record(n_rows)
+    run_closed_loop(sp, path.arrays, st, out)
+    columns = {name: out[:, j].copy() for j, name in enumerate(COLUMNS)}
+    return SimResult(columns, path, sc, sp)

@@ -1,0 +1,186 @@
+"""The Charlie USV "practical model" (paper Sec. 2.1, 2.3, eqs. 1, 5, 6).
+
+Kinematics (eq. 1), NED, with a sea current ``(x_c', y_c')``::
+
+    x'   = u_r cos psi - v_r sin psi + x_c'
+    y'   = u_r sin psi + v_r cos psi + y_c'
+    psi' = r
+
+Dynamics (eqs. 5-6), normalised so that the thrust term ``n^2`` has unit gain::
+
+    m_u u_r' = k_u u_r + k_uu u_r^2 + k_nndd n^2 delta^2 + n^2
+    I_r r'   = k_r r + k_rr r|r| + k_n n^2 + n^2 delta
+
+The practical model neglects sway. As an option (``sway = True``) a first-order leeway
+model adds the sliding the paper blames for the real boat leaving sharp curves::
+
+    tau_v v_r' = -k_v u_r r - v_r
+
+(in a starboard turn, r > 0, the hull slides to port, v_r < 0). The model is valid for
+``n > n_min > 0``: steering torque goes as ``n^2 delta``, so the vehicle must keep a
+minimum speed to steer. Actuators: ``|delta| <= delta_max`` with a rate limit, ``n`` in
+``[0, n_max]`` (the controller keeps ``n >= n_min`` while underway).
+
+The identified coefficients (Caccia, Bruzzone, Bono, IEEE JOE 2008) are not printed in the
+paper; :data:`CHARLIE_DEFAULT` is our parameter set, see ``docs/charlie-model.md``.
+"""
+
+import math
+from typing import NamedTuple
+
+from usvgnc._jit import kernel
+from usvgnc.geo.angles import wrap_angle
+
+__all__ = [
+    "CHARLIE_DEFAULT",
+    "CharlieParams",
+    "VehicleState",
+    "actuator_step",
+    "charlie_derivatives",
+    "charlie_rk4_step",
+    "steady_n_for_surge",
+]
+
+
+class CharlieParams(NamedTuple):
+    """Coefficients of eqs. 5-6 and actuator limits (normalised units, see module doc).
+
+    Attributes
+    ----------
+    m_u : float, s (normalised), > 0
+        Surge inertia.
+    k_u : float, 1 (normalised), <= 0
+        Linear surge drag.
+    k_uu : float, s/m (normalised), <= 0
+        Quadratic surge drag.
+    k_nndd : float, 1/rad^2, <= 0
+        Rudder resistance (``k_{n^2 delta^2}``).
+    I_r : float, normalised, > 0
+        Yaw inertia.
+    k_r : float, normalised, <= 0
+        Linear yaw drag.
+    k_rr : float, normalised, <= 0
+        Quadratic yaw drag.
+    k_n : float, normalised
+        Yaw bias from longitudinal asymmetries (``k_{n^2}``).
+    delta_max : float, rad
+        Rudder angle limit.
+    delta_rate_max : float, rad/s
+        Rudder rate limit.
+    n_min, n_max : float, normalised
+        Propeller rate range while underway (``n_min`` = minimum manoeuvring).
+    sway : bool
+        Enable the leeway model.
+    k_v : float, s
+        Leeway gain: steady ``v_r = -k_v u_r r``.
+    tau_v : float, s, > 0
+        Leeway time constant.
+    """
+
+    m_u: float
+    k_u: float
+    k_uu: float
+    k_nndd: float
+    I_r: float
+    k_r: float
+    k_rr: float
+    k_n: float
+    delta_max: float
+    delta_rate_max: float
+    n_min: float
+    n_max: float
+    sway: bool
+    k_v: float
+    tau_v: float
+
+
+class VehicleState(NamedTuple):
+    """Rigid-body and actuator state (NED, SI; ``u``, ``v`` relative to the water)."""
+
+    x: float
+    y: float
+    psi: float
+    u: float
+    v: float
+    r: float
+    delta: float
+    n: float
+
+
+CHARLIE_DEFAULT = CharlieParams(
+    m_u=9.0,
+    k_u=-0.2,
+    k_uu=-0.8,
+    k_nndd=-0.5,
+    I_r=0.6,
+    k_r=-0.5,
+    k_rr=-2.0,
+    k_n=0.002,
+    delta_max=math.radians(30.0),
+    delta_rate_max=math.radians(40.0),
+    n_min=0.55,
+    n_max=1.25,
+    sway=False,
+    k_v=1.0,
+    tau_v=2.0,
+)
+
+
+@kernel
+def charlie_derivatives(p, psi, u, v, r, n, delta, current_n, current_e):
+    """Right-hand side of eqs. 1, 5, 6 (and the optional leeway model).
+
+    Returns ``(x', y', psi', u', v', r')`` in SI units.
+    """
+    c = math.cos(psi)
+    s = math.sin(psi)
+    n2 = n * n
+    du = (p.k_u * u + p.k_uu * u * u + p.k_nndd * n2 * delta * delta + n2) / p.m_u
+    dr = (p.k_r * r + p.k_rr * r * abs(r) + p.k_n * n2 + n2 * delta) / p.I_r
+    dv = (-p.k_v * u * r - v) / p.tau_v if p.sway else 0.0
+    return u * c - v * s + current_n, u * s + v * c + current_e, r, du, dv, dr
+
+
+@kernel
+def charlie_rk4_step(p, st, current_n, current_e, dt):
+    """Advance the rigid-body state by ``dt`` (s) with classical RK4, actuators held."""
+    n = st.n
+    d = st.delta
+    k1 = charlie_derivatives(p, st.psi, st.u, st.v, st.r, n, d, current_n, current_e)
+    h = 0.5 * dt
+    k2 = charlie_derivatives(p, st.psi + h * k1[2], st.u + h * k1[3], st.v + h * k1[4],
+                             st.r + h * k1[5], n, d, current_n, current_e)
+    k3 = charlie_derivatives(p, st.psi + h * k2[2], st.u + h * k2[3], st.v + h * k2[4],
+                             st.r + h * k2[5], n, d, current_n, current_e)
+    k4 = charlie_derivatives(p, st.psi + dt * k3[2], st.u + dt * k3[3], st.v + dt * k3[4],
+                             st.r + dt * k3[5], n, d, current_n, current_e)
+    w = dt / 6.0
+    return VehicleState(
+        st.x + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        st.y + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        wrap_angle(st.psi + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])),
+        st.u + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        st.v + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        st.r + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        d,
+        n,
+    )
+
+
+@kernel
+def actuator_step(p, st, delta_cmd, n_cmd, dt):
+    """Apply actuator limits: rudder angle and rate limits, propeller range ``[0, n_max]``.
+
+    The rudder moves toward ``delta_cmd`` by at most ``delta_rate_max * dt``; ``n`` follows
+    ``n_cmd`` at once (Charlie's motor servo-amplifiers are much faster than the hull).
+    """
+    target = min(max(delta_cmd, -p.delta_max), p.delta_max)
+    step = p.delta_rate_max * dt
+    d = st.delta + min(max(target - st.delta, -step), step)
+    n = min(max(n_cmd, 0.0), p.n_max)
+    return VehicleState(st.x, st.y, st.psi, st.u, st.v, st.r, d, n)
+
+
+def steady_n_for_surge(p: CharlieParams, u: float) -> float:
+    """Propeller rate that holds surge ``u`` (m/s) straight ahead: ``n^2 = -(k_u u + k_uu u^2)``."""
+    return math.sqrt(max(0.0, -(p.k_u * u + p.k_uu * u * u)))

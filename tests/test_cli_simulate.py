@@ -1,0 +1,103 @@
+"""``usvgnc simulate`` (SPEC 3.1-3.3): outputs, columns, bad input handling."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from usvgnc.cli.main import app
+
+CONTRACT = ("t,x,y,psi,u,v,r,U,chi,s,s1,y1,beta,phi,u_ref,r_ref,n,delta").split(",")
+
+GOOD = """
+[path]
+kind = "line"
+points = [[0.0, 0.0], [400.0, 0.0]]
+
+[initial]
+x = 0.0
+y = -30.0
+psi_deg = 90.0
+
+[simulation]
+duration = 60.0
+"""
+
+
+def invoke(*args):
+    return CliRunner().invoke(app, list(args))
+
+
+def test_simulate_writes_the_three_files(tmp_path):
+    sc = tmp_path / "s.toml"
+    sc.write_text(GOOD)
+    out = tmp_path / "out"
+    res = invoke("simulate", str(sc), "--out", str(out))
+    assert res.exit_code == 0, res.output
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[: len(CONTRACT)] == CONTRACT
+    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    assert data.shape == (601, len(header))
+    assert data[0, header.index("y1")] == -30.0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("max_abs_y1_m", "rms_y1_after_convergence_m", "mean_surge_m_s",
+                "distance_along_path_m"):
+        assert key in metrics
+    assert metrics["max_abs_y1_m"] == 30.0
+    assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_minimal_scenario_is_just_a_path(tmp_path):
+    sc = tmp_path / "s.toml"
+    sc.write_text('[path]\nkind = "bell"\n[simulation]\nduration = 20.0\n')
+    res = invoke("simulate", str(sc), "--out", str(tmp_path / "o"))
+    assert res.exit_code == 0, res.output
+
+
+BAD = [
+    ("[path]\nkind = 'line'\npoints = [[0,0],[1,0]]\n[guidance]\nk9 = 1\n",
+     "guidance.k9: unknown key"),
+    ("[path]\nkind = 'line'\npoints = [[0,0],[1,0]]\n[guidance]\nk1 = 'fast'\n",
+     "guidance.k1:"),
+    ("[path]\nkind = 'line'\npoints = [[0,0],[1,0]]\n[guidance]\npsi_a_deg = 120\n",
+     "guidance.psi_a_deg: Input should be less than or equal to 90 (got 120)"),
+    ("[guidance]\nk1 = 0.2\n", "path: missing required key"),
+    ("[path]\nkind = 'line'\npoints = [[0,0],[0,0]]\n", "path: needs at least 2 distinct"),
+    ("[path]\nkind = 'wiggle'\n", "path:"),
+    ("[path\n", "invalid TOML"),
+    ("[path]\nkind = 'line'\npoints = [[0,0],[1,0]]\n[speed]\nu_min = 1.2\n", "speed:"),
+    ("[path]\nkind = 'file'\nfile = 'nope.csv'\n", "nope.csv"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), BAD)
+def test_bad_scenarios_exit_2_with_one_line_and_write_nothing(tmp_path, text, message):
+    sc = tmp_path / "bad.toml"
+    sc.write_text(text)
+    out = tmp_path / "out"
+    res = invoke("simulate", str(sc), "--out", str(out))
+    assert res.exit_code == 2
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.output
+    assert str(sc) in lines[0] and message in lines[0], lines[0]
+    assert "Traceback" not in res.output
+    assert not out.exists()
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    res = invoke("simulate", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o"))
+    assert res.exit_code == 2
+    assert "nope.toml: file not found" in res.output
+
+
+def test_console_script_runs_the_built_in_default(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "usvgnc.cli.main", "simulate", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "plot.png").exists()
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["legs_started"] >= 2  # the demo drives the bell path both ways
