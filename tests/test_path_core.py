@@ -124,3 +124,22 @@ def test_bad_paths_are_refused(points, message):
 def test_zero_length_samples_refused():
     with pytest.raises(PathError, match="strictly increasing"):
         Path([0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+
+
+def test_track_doubling_back_is_refused():
+    with pytest.raises(PathError, match="doubles back on itself at point 2"):
+        Path.from_points([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.0, 0.0]])
+
+
+def test_dc_must_match_the_samples():
+    with pytest.raises(PathError, match="dc must be"):
+        Path([0.0, 1.0, 2.0], [0.0, 1.0, 2.0], [0.0] * 3, [0.0] * 3, [0.0] * 3, dc=[0.0])
+
+
+def test_tree_holds_the_max_of_each_subtree():
+    rng = np.random.default_rng(0)
+    s = np.arange(37.0)
+    c = rng.normal(size=s.size)
+    a = Path(s, s, 0 * s, 0 * s, c).arrays
+    assert a.tree[1] == np.max(np.abs(c))
+    assert np.all(a.tree[a.leaf0 : a.leaf0 + s.size] == np.abs(c))

@@ -194,13 +194,17 @@ def project_point(path, px, py):
 
 
 def _build_tree(abs_c: np.ndarray) -> tuple[np.ndarray, int]:
+    """Max segment tree over ``abs_c``, built level by level (O(N) vectorised)."""
     leaf0 = 1
     while leaf0 < abs_c.size:
         leaf0 *= 2
     tree = np.zeros(2 * leaf0)
     tree[leaf0 : leaf0 + abs_c.size] = abs_c
-    for k in range(leaf0 - 1, 0, -1):
-        tree[k] = max(tree[2 * k], tree[2 * k + 1])
+    width = leaf0
+    while width > 1:
+        level = tree[width : 2 * width]
+        tree[width // 2 : width] = np.maximum(level[0::2], level[1::2])
+        width //= 2
     return tree, leaf0
 
 
@@ -243,11 +247,11 @@ class Path:
             raise PathError("path: needs at least 2 distinct points")
         if np.any(np.diff(s) <= _MIN_SEGMENT_M):
             raise PathError("path: abscissa s must be strictly increasing (repeated points?)")
-        if s[-1] - s[0] <= 0.0:
-            raise PathError("path: zero length")
         if dc is None:
             dc = np.gradient(c, s) if s.size > 2 else np.zeros_like(c)
         dc = np.ascontiguousarray(dc, dtype=float)
+        if dc.shape != s.shape:
+            raise PathError("path: dc must be a 1-D array as long as s")
         _check_finite("dc", dc)
         s = s - s[0]
         psi = np.unwrap(psi)
@@ -280,6 +284,9 @@ class Path:
             a, b = seg[:-1], seg[1:]
             cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
             third = np.hypot(*(p[2:] - p[:-2]).T)
+            cusp = np.flatnonzero(third <= _MIN_SEGMENT_M)
+            if cusp.size:
+                raise PathError(f"path: doubles back on itself at point {int(cusp[0]) + 1}")
             c[1:-1] = 2.0 * cross / (L[:-1] * L[1:] * third)
             c[0], c[-1] = c[1], c[-2]
         psi = np.empty(n)
@@ -335,6 +342,8 @@ class Path:
 
     def sample(self, step_m: float = 1.0) -> np.ndarray:
         """Positions every ``step_m`` along the path, as an (M, 2) array (for plotting)."""
+        if not step_m > 0.0:
+            raise PathError(f"path: sample step must be > 0, got {step_m}")
         s = np.unique(np.concatenate([np.arange(0.0, self.length, step_m), [self.length]]))
         return np.column_stack([np.interp(s, self.arrays.s, self.arrays.x),
                                 np.interp(s, self.arrays.s, self.arrays.y)])
