@@ -37,7 +37,7 @@ def test_errors_in_the_serret_frenet_frame():
 
 
 def test_on_the_path_with_the_tangent_heading_commands_nothing():
-    r, s_dot, s1, y1, beta, phi, *_ = lapierre_law(
+    r, s_dot, s1, y1, _beta, phi, *_ = lapierre_law(
         GAINS, nav_at(50.0, 0.0, 0.0, 1.0), line(), 50.0, 1, 0)
     assert r == 0.0 and s1 == 0.0 and y1 == 0.0 and phi == 0.0
     assert s_dot == 1.0
@@ -51,7 +51,7 @@ def test_curvature_feedforward_on_a_circle():
     s = 30.0
     q_th = s / R
     nav = nav_at(R * math.sin(q_th), R * (1 - math.cos(q_th)), q_th, 1.0)
-    r, s_dot, s1, y1, beta, phi, c_c, *_ = lapierre_law(GAINS, nav, p, s, 1, 0)
+    r, _s_dot, s1, y1, _beta, _phi, _c_c, *_ = lapierre_law(GAINS, nav, p, s, 1, 0)
     assert abs(y1) < 1e-3 and abs(s1) < 1e-3
     assert math.isclose(r, 1.0 / R, rel_tol=2e-3)
 

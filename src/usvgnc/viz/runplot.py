@@ -7,11 +7,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
-from usvgnc.paths.core import Path  # noqa: E402
+from usvgnc.paths.core import Path
 
 __all__ = ["plot_run", "plot_xy"]
 
