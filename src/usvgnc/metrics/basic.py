@@ -38,7 +38,8 @@ def _nan_to_none(d: dict) -> dict:
 def run_metrics(columns: dict[str, np.ndarray], band_m: float = CONVERGED_Y1_M) -> dict:
     """Summary metrics of a run, JSON-ready (NaN becomes None).
 
-    - ``max_abs_y1_m``: max |y1| over the whole run.
+    - ``max_abs_y1_m``: max |y1| while following the path (before any path-end action:
+      after it, y1 is measured from the end point's tangent and means nothing).
     - ``t_converged_s``: first instant from which |y1| <= ``band_m`` to the end, only over
       the path-following part (mode 0); None when the run never settles.
     - ``max_abs_y1_after_convergence_m``, ``rms_y1_after_convergence_m``.
@@ -60,7 +61,7 @@ def run_metrics(columns: dict[str, np.ndarray], band_m: float = CONVERGED_Y1_M) 
     steps = np.hypot(np.diff(columns["x"]), np.diff(columns["y"]))
     return _nan_to_none({
         "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
-        "max_abs_y1_m": float(np.max(np.abs(y1))) if y1.size else math.nan,
+        "max_abs_y1_m": float(np.max(np.abs(y1_f))) if y1_f.size else math.nan,
         "t_converged_s": float(t[k]) if k is not None and k < t.size else math.nan,
         "convergence_band_m": float(band_m),
         "max_abs_y1_after_convergence_m": float(np.max(np.abs(after))) if after.size
