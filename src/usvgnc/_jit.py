@@ -9,9 +9,14 @@ debugging or coverage).
 
 import numba
 
-__all__ = ["kernel"]
+__all__ = ["kernel", "parallel_kernel"]
 
 
 def kernel(fn):
     """Compile ``fn`` in nopython mode with an on-disk cache (no fastmath: bit-exact IEEE)."""
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def parallel_kernel(fn):
+    """Like :func:`kernel`, with ``prange`` loops run on numba's thread pool."""
+    return numba.njit(cache=True, nogil=True, parallel=True)(fn)

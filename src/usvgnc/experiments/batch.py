@@ -1,21 +1,175 @@
-"""Batched runs: many scenarios in, one metrics record per run out.
+"""Batched closed-loop simulation: N vehicles in one compiled, thread-parallel call.
 
-This first version runs the compiled single-vehicle loop scenario by scenario; the
-metrics are those of :func:`usvgnc.metrics.basic.run_metrics`.
+Every vehicle has its own parameters, initial state, duration and path. Each runs the very
+same :func:`usvgnc.sim.kernel.closed_loop_step` as the single-vehicle simulator and folds
+its records into the run metrics on the fly (:func:`usvgnc.metrics.basic.accumulate`), so
+no trajectory is kept unless asked for. Vehicles are independent: the result of one never
+depends on the others or on the number of threads.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import contextmanager
 from pathlib import Path as FsPath
 
-from usvgnc.metrics.basic import run_metrics
+import numba
+import numpy as np
+from numba import prange
+from numba.typed import List
+
+from usvgnc._jit import parallel_kernel
+from usvgnc.metrics.basic import (
+    CONVERGED_Y1_M,
+    accumulate,
+    initial_accumulator,
+    metrics_from_accumulator,
+)
+from usvgnc.paths.core import PathArrays
+from usvgnc.sim.kernel import COLUMNS, closed_loop_step
 from usvgnc.sim.scenario import Scenario
-from usvgnc.sim.simulate import simulate
+from usvgnc.sim.simulate import build_sim
 
-__all__ = ["run_batch"]
+__all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_kernel",
+           "run_built_batch"]
 
 
-def run_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -> list[dict]:
-    """Simulate every scenario; return their metrics in the same order."""
-    return [run_metrics(simulate(sc, base_dir).columns) for sc in scenarios]
+@parallel_kernel
+def run_batch_kernel(params, worker_paths, path_index, states, n_steps, band, accs):
+    """Run vehicle ``i`` for ``n_steps[i]`` steps on its path; ``accs[i]`` gets its metrics.
+
+    The vehicles are split into ``len(worker_paths)`` contiguous chunks run in parallel;
+    chunk ``w`` reads its own copy ``worker_paths[w]`` of the paths, because reference
+    counting on arrays shared between threads serialises them on one cache line.
+    """
+    n = len(states)
+    n_workers = len(worker_paths)
+    for w in prange(n_workers):
+        paths = worker_paths[np.int64(w)]
+        for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
+            path = paths[path_index[i]]
+            sp = params[i]
+            st = states[i]
+            acc = accs[i]
+            for _ in range(n_steps[i]):
+                st, rec = closed_loop_step(sp, path, st)
+                acc = accumulate(acc, rec, band)
+            accs[i] = acc
+
+
+@parallel_kernel
+def record_batch_kernel(params, worker_paths, path_index, states, out):
+    """Like :func:`run_batch_kernel` but keeps every record: ``out[i, k]`` is step k of
+    vehicle i (all vehicles run ``out.shape[1]`` steps)."""
+    n = len(states)
+    n_workers = len(worker_paths)
+    for w in prange(n_workers):
+        paths = worker_paths[np.int64(w)]
+        for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
+            path = paths[path_index[i]]
+            sp = params[i]
+            st = states[i]
+            for k in range(out.shape[1]):
+                st, rec = closed_loop_step(sp, path, st)
+                for j in range(len(rec)):
+                    out[i, k, j] = rec[j]
+
+
+class BatchInput:
+    """Typed inputs of :func:`run_batch_kernel`, built once from scenarios."""
+
+    def __init__(self, params, paths, path_index, states, n_steps, dts):
+        self.params = params
+        self.paths = paths
+        self.path_index = path_index
+        self.states = states
+        self.n_steps = n_steps
+        self.dts = dts
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+
+def build_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -> BatchInput:
+    """Build every vehicle; identical ``[path]`` sections share one path."""
+    params, paths, states = List(), List(), List()
+    path_index = np.empty(len(scenarios), dtype=np.int64)
+    n_steps = np.empty(len(scenarios), dtype=np.int64)
+    dts = np.empty(len(scenarios))
+    seen: dict[str, int] = {}
+    for i, sc in enumerate(scenarios):
+        sp, path, st = build_sim(sc, base_dir)
+        key = sc.path.model_dump_json()
+        if key not in seen:
+            seen[key] = len(paths)
+            paths.append(path.arrays)
+        path_index[i] = seen[key]
+        params.append(sp)
+        states.append(st)
+        n_steps[i] = round(sc.simulation.duration / sc.simulation.dt) + 1
+        dts[i] = sc.simulation.dt
+    return BatchInput(params, paths, path_index, states, n_steps, dts)
+
+
+def run_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
+              threads: int | None = None, band_m: float = CONVERGED_Y1_M) -> list[dict]:
+    """Simulate every scenario in one parallel call; return their metrics in order.
+
+    The metrics equal :func:`usvgnc.metrics.run_metrics` of the single-vehicle run.
+    ``threads`` limits numba's thread pool (default: all cores).
+    """
+    if not scenarios:
+        return []
+    batch = build_batch(scenarios, base_dir)
+    return run_built_batch(batch, threads, band_m)
+
+
+def record_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
+                 threads: int | None = None) -> np.ndarray:
+    """Trajectories of every scenario, shape ``(N, steps, len(COLUMNS))``, in one parallel
+    call. All scenarios must have the same duration and step."""
+    batch = build_batch(scenarios, base_dir)
+    if len(set(batch.n_steps.tolist())) > 1:
+        raise ValueError("record_batch: all scenarios need the same duration and dt")
+    out = np.empty((len(batch), int(batch.n_steps[0]), len(COLUMNS)))
+    n_threads = _thread_count(threads, len(batch))
+    with _threads(n_threads):
+        record_batch_kernel(batch.params, _worker_paths(batch, n_threads), batch.path_index,
+                            batch.states, out)
+    return out
+
+
+def _thread_count(threads: int | None, n_vehicles: int) -> int:
+    n = numba.config.NUMBA_NUM_THREADS if threads is None else threads
+    return max(1, min(n, numba.config.NUMBA_NUM_THREADS, n_vehicles))
+
+
+@contextmanager
+def _threads(n: int):
+    previous = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
+
+
+def _worker_paths(batch: BatchInput, n_threads: int) -> List:
+    return List([_copy_paths(batch.paths) for _ in range(n_threads)])
+
+
+def _copy_paths(paths) -> List:
+    return List([PathArrays(*(a.copy() if isinstance(a, np.ndarray) else a for a in p))
+                 for p in paths])
+
+
+def run_built_batch(batch: BatchInput, threads: int | None = None,
+                    band_m: float = CONVERGED_Y1_M) -> list[dict]:
+    """Run a batch built by :func:`build_batch`."""
+    accs = List([initial_accumulator() for _ in range(len(batch))])
+    n_threads = _thread_count(threads, len(batch))
+    with _threads(n_threads):
+        run_batch_kernel(batch.params, _worker_paths(batch, n_threads), batch.path_index,
+                         batch.states, batch.n_steps, float(band_m), accs)
+    return [metrics_from_accumulator(a, float(dt), band_m)
+            for a, dt in zip(accs, batch.dts, strict=True)]

@@ -1,5 +1,5 @@
 """Path-following metrics (paper Sec. 5)."""
 
-from usvgnc.metrics.basic import convergence_index, rms, run_metrics
+from usvgnc.metrics.basic import CONVERGED_Y1_M, METRIC_KEYS, rms, run_metrics
 
-__all__ = ["convergence_index", "rms", "run_metrics"]
+__all__ = ["CONVERGED_Y1_M", "METRIC_KEYS", "rms", "run_metrics"]

@@ -1,76 +1,177 @@
-"""Run-level path-following metrics on a trajectory (paper Sec. 5, simplest forms).
+"""Run-level path-following metrics (paper Sec. 5, simplest forms), computed online.
 
-All functions take plain arrays (SI units) so that they apply to simulated and logged
-trajectories alike.
+The metrics are defined once, by the accumulator :func:`accumulate` that consumes one
+trajectory record at a time. :func:`run_metrics` feeds it a whole recorded trajectory;
+the batched simulator feeds it each step as it goes, without keeping the trajectory. Both
+therefore agree by construction.
+
+Definitions (``band`` defaults to :data:`CONVERGED_Y1_M`):
+
+- ``max_abs_y1_m``: max |y1| while following the path (mode 0, before any path-end
+  action: after it, y1 is measured from the end point's tangent and means nothing);
+- ``t_converged_s``: the first instant from which |y1| <= band holds for the rest of the
+  following part; None when the run never settles;
+- ``max_abs_y1_after_convergence_m``, ``rms_y1_after_convergence_m``: over that part;
+- ``mean_surge_m_s`` (water-relative surge), ``mean_ground_speed_m_s``: over the run;
+- ``distance_along_path_m``: progress of the virtual target summed over legs,
+  ``sum |s'| dt`` while following; ``distance_over_ground_m``;
+- ``legs_started``; ``ended_following_s``: when the path-end action began (None if never).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["convergence_index", "rms", "run_metrics"]
+from usvgnc._jit import kernel
+from usvgnc.sim.kernel import (
+    C_GROUND_SPEED,
+    C_LEG,
+    C_MODE,
+    C_S_DOT,
+    C_T,
+    C_U,
+    C_X,
+    C_Y,
+    C_Y1,
+    COLUMNS,
+)
+
+__all__ = ["CONVERGED_Y1_M", "METRIC_KEYS", "RunAccumulator", "accumulate",
+           "initial_accumulator", "metrics_from_accumulator", "run_metrics"]
 
 CONVERGED_Y1_M = 1.0
 """Default band for convergence: |y1| stays below this from the convergence instant on."""
 
 
-def convergence_index(y1: np.ndarray, band_m: float = CONVERGED_Y1_M) -> int | None:
-    """First index after which ``|y1| <= band_m`` holds to the end; None if never."""
-    outside = np.flatnonzero(np.abs(y1) > band_m)
-    if outside.size == 0:
-        return 0
-    last = int(outside[-1])
-    return last + 1 if last + 1 < y1.size else None
+class RunAccumulator(NamedTuple):
+    """Running sums of :func:`accumulate` (see the module docstring for the metrics)."""
+
+    rows: int
+    t_first: float
+    t_last: float
+    following: bool
+    t_end_follow: float
+    max_abs_y1: float
+    pending: bool
+    t_converged: float
+    conv_max: float
+    conv_sum_sq: float
+    conv_rows: int
+    sum_u: float
+    sum_ground_speed: float
+    sum_abs_s_dot: float
+    distance: float
+    x_prev: float
+    y_prev: float
+    legs: float
+
+
+def initial_accumulator() -> RunAccumulator:
+    """Accumulator before the first record."""
+    nan = math.nan
+    return RunAccumulator(0, nan, nan, True, nan, 0.0, True, nan, 0.0, 0.0, 0, 0.0, 0.0,
+                          0.0, 0.0, nan, nan, 0.0)
+
+
+@kernel
+def accumulate(a, rec, band):
+    """Fold one trajectory record (values in :data:`~usvgnc.sim.kernel.COLUMNS` order)."""
+    t = rec[C_T]
+    x = rec[C_X]
+    y = rec[C_Y]
+    distance = a.distance
+    if a.rows > 0:
+        distance += math.hypot(x - a.x_prev, y - a.y_prev)
+    t_first = t if a.rows == 0 else a.t_first
+    following = a.following and rec[C_MODE] == 0.0
+    t_end_follow = a.t_end_follow
+    max_abs = a.max_abs_y1
+    pending = a.pending
+    t_conv = a.t_converged
+    conv_max = a.conv_max
+    conv_sum_sq = a.conv_sum_sq
+    conv_rows = a.conv_rows
+    sum_abs_s_dot = a.sum_abs_s_dot
+    if a.following and not following:
+        t_end_follow = t
+    if following:
+        ay = abs(rec[C_Y1])
+        max_abs = max(max_abs, ay)
+        sum_abs_s_dot += abs(rec[C_S_DOT])
+        if ay > band:
+            pending = True
+            t_conv = math.nan
+            conv_max = 0.0
+            conv_sum_sq = 0.0
+            conv_rows = 0
+        else:
+            if pending:
+                t_conv = t
+                pending = False
+            conv_max = max(conv_max, ay)
+            conv_sum_sq += ay * ay
+            conv_rows += 1
+    return RunAccumulator(
+        a.rows + 1, t_first, t, following, t_end_follow, max_abs, pending, t_conv,
+        conv_max, conv_sum_sq, conv_rows, a.sum_u + rec[C_U],
+        a.sum_ground_speed + rec[C_GROUND_SPEED], sum_abs_s_dot, distance, x, y,
+        max(a.legs, rec[C_LEG]),
+    )
+
+
+@kernel
+def _accumulate_rows(a, data, band):
+    for k in range(data.shape[0]):
+        a = accumulate(a, data[k], band)
+    return a
+
+
+def _none_if_nan(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
+
+
+METRIC_KEYS = (
+    "duration_s", "max_abs_y1_m", "t_converged_s", "convergence_band_m",
+    "max_abs_y1_after_convergence_m", "rms_y1_after_convergence_m", "mean_surge_m_s",
+    "mean_ground_speed_m_s", "distance_along_path_m", "distance_over_ground_m",
+    "legs_started", "ended_following_s",
+)
+"""Keys of a metrics record, in order."""
+
+
+def metrics_from_accumulator(a: RunAccumulator, dt: float, band: float) -> dict:
+    """The JSON-ready metrics of a finished accumulator (NaN becomes None)."""
+    converged = a.conv_rows > 0 and not a.pending
+    n = max(a.rows, 1)
+    return {
+        "duration_s": float(a.t_last - a.t_first) if a.rows else 0.0,
+        "max_abs_y1_m": float(a.max_abs_y1) if a.rows else None,
+        "t_converged_s": _none_if_nan(a.t_converged) if converged else None,
+        "convergence_band_m": float(band),
+        "max_abs_y1_after_convergence_m": float(a.conv_max) if converged else None,
+        "rms_y1_after_convergence_m": math.sqrt(a.conv_sum_sq / a.conv_rows)
+        if converged else None,
+        "mean_surge_m_s": a.sum_u / n,
+        "mean_ground_speed_m_s": a.sum_ground_speed / n,
+        "distance_along_path_m": a.sum_abs_s_dot * dt,
+        "distance_over_ground_m": float(a.distance),
+        "legs_started": int(a.legs),
+        "ended_following_s": _none_if_nan(a.t_end_follow),
+    }
+
+
+def run_metrics(columns: dict[str, np.ndarray], band_m: float = CONVERGED_Y1_M) -> dict:
+    """Metrics of a recorded trajectory (columns of :data:`~usvgnc.sim.kernel.COLUMNS`)."""
+    data = np.column_stack([np.asarray(columns[c], dtype=float) for c in COLUMNS])
+    t = data[:, C_T]
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    a = _accumulate_rows(initial_accumulator(), data, float(band_m))
+    return metrics_from_accumulator(a, dt, band_m)
 
 
 def rms(a: np.ndarray) -> float:
     """Root mean square (NaN for an empty array)."""
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else math.nan
-
-
-def _nan_to_none(d: dict) -> dict:
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in d.items()}
-
-
-def run_metrics(columns: dict[str, np.ndarray], band_m: float = CONVERGED_Y1_M) -> dict:
-    """Summary metrics of a run, JSON-ready (NaN becomes None).
-
-    - ``max_abs_y1_m``: max |y1| while following the path (before any path-end action:
-      after it, y1 is measured from the end point's tangent and means nothing).
-    - ``t_converged_s``: first instant from which |y1| <= ``band_m`` to the end, only over
-      the path-following part (mode 0); None when the run never settles.
-    - ``max_abs_y1_after_convergence_m``, ``rms_y1_after_convergence_m``.
-    - ``mean_surge_m_s`` (water-relative surge), ``mean_ground_speed_m_s``.
-    - ``distance_along_path_m``: progress of the virtual target summed over legs,
-      ``int |s'| dt`` while following.
-    - ``distance_over_ground_m``, ``legs_started``, ``ended_following_s``: time at which
-      the path-end action began (None if it never did).
-    """
-    t = columns["t"]
-    y1 = columns["y1"]
-    following = columns["mode"] == 0
-    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
-    end_idx = np.flatnonzero(~following)
-    n_follow = int(end_idx[0]) if end_idx.size else t.size
-    y1_f = y1[:n_follow]
-    k = convergence_index(y1_f, band_m)
-    after = y1_f[k:] if k is not None else np.empty(0)
-    steps = np.hypot(np.diff(columns["x"]), np.diff(columns["y"]))
-    return _nan_to_none({
-        "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
-        "max_abs_y1_m": float(np.max(np.abs(y1_f))) if y1_f.size else math.nan,
-        "t_converged_s": float(t[k]) if k is not None and k < t.size else math.nan,
-        "convergence_band_m": float(band_m),
-        "max_abs_y1_after_convergence_m": float(np.max(np.abs(after))) if after.size
-        else math.nan,
-        "rms_y1_after_convergence_m": rms(after),
-        "mean_surge_m_s": float(np.mean(columns["u"])),
-        "mean_ground_speed_m_s": float(np.mean(columns["U"])),
-        "distance_along_path_m": float(np.sum(np.abs(columns["s_dot"][:n_follow])) * dt),
-        "distance_over_ground_m": float(np.sum(steps)),
-        "legs_started": int(np.max(columns["leg"])),
-        "ended_following_s": float(t[n_follow]) if n_follow < t.size else math.nan,
-    })

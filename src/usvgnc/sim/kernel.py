@@ -42,6 +42,17 @@ COLUMNS = (
 )
 """Columns of the trajectory record (SPEC 3.2 order first)."""
 
+# Record indices used by compiled consumers of the record (online metrics).
+C_T = COLUMNS.index("t")
+C_X = COLUMNS.index("x")
+C_Y = COLUMNS.index("y")
+C_U = COLUMNS.index("u")
+C_GROUND_SPEED = COLUMNS.index("U")
+C_Y1 = COLUMNS.index("y1")
+C_S_DOT = COLUMNS.index("s_dot")
+C_MODE = COLUMNS.index("mode")
+C_LEG = COLUMNS.index("leg")
+
 
 class SimParams(NamedTuple):
     """Everything constant during a run (all SI)."""
