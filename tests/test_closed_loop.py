@@ -138,3 +138,27 @@ def test_end_action_loop_on_an_open_path_restarts_from_the_start():
             simulation={"duration": 500.0})
     assert r["leg"].max() == 2
     assert r["x"].max() < 125.0 and r["x"].min() > -40.0
+
+
+def test_line_inversion_mission_inverts_after_each_steady_period():
+    long_line = {"kind": "line", "points": [[-1500.0, 0.0], [1500.0, 0.0]]}
+    r = run(path=long_line, initial={"x": 0.0, "y": -30.0, "psi_deg": 90.0},
+            mission={"kind": "line_inversion", "maneuvers": 4, "steady_s": 40.0,
+                     "final": "stop"},
+            simulation={"duration": 900.0})
+    inv = r["inversions"]
+    events = np.flatnonzero(np.diff(inv)) + 1
+    assert inv.max() == 4 and events.size == 4
+    # each inversion is preceded by at least steady_s of steady state, |y1| <= 0.5 m
+    for e in events:
+        before = slice(e - 399, e + 1)  # row e holds the last pre-inversion errors
+        assert np.all(np.abs(r["y1"][before]) <= 0.5)
+    # direction flips at each inversion and the vehicle U-turns back onto the line
+    assert np.all(np.diff(r["direction"][events - 1 : events + 1], axis=0) != 0)
+    stopped = np.flatnonzero(r["mode"] == 2)
+    assert stopped.size and r.t[stopped[0]] - r.t[events[-1]] >= 40.0
+
+
+def test_line_inversion_needs_a_line():
+    with pytest.raises(ValueError, match=r"line_inversion' needs path\.kind = 'line'"):
+        run(path={"kind": "bell"}, mission={"kind": "line_inversion"})

@@ -14,11 +14,20 @@ vehicle approach the start along the start tangent, which is safe; holding it at
   restarted at its beginning. ``legs`` traversals, then ``final``.
 
 ``legs = 0`` means "no limit" for reverse and loop.
+
+Line-inversion trials (paper Sec. 5): with ``inversions > 0`` the target line's direction
+is inverted (instant E) each time the vehicle has been in steady state for ``steady_s``
+seconds, ``inversions`` times; after the last one and a last ``steady_s`` of steady state
+the ``final`` action is taken. Steady state, for this trigger, means
+``|y1| <= steady_band_m`` and ``|beta - phi| <= steady_angle`` continuously. The target
+keeps its place on the line at the inversion (``sigma -> s_max - sigma``), so the line
+must extend far enough both ways.
 """
 
 from typing import NamedTuple
 
 from usvgnc._jit import kernel
+from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.lapierre import lapierre_law
 from usvgnc.guidance.speed import adapted_speed
 from usvgnc.guidance.types import GuidanceErrors
@@ -63,6 +72,14 @@ class MissionParams(NamedTuple):
         Yaw rate of the safety manoeuvre (positive: clockwise).
     circle_u : float, m/s
         Surge of the safety manoeuvre.
+    inversions : int, >= 0
+        Line inversions of a line-inversion trial (0: an ordinary mission).
+    steady_s : float, s
+        Time in steady state before each inversion.
+    steady_band_m : float, m
+        Cross-track band of the steady-state trigger.
+    steady_angle : float, rad
+        ``|beta - phi|`` band of the steady-state trigger.
     """
 
     end: int
@@ -70,10 +87,15 @@ class MissionParams(NamedTuple):
     final: int
     circle_r: float
     circle_u: float
+    inversions: int
+    steady_s: float
+    steady_band_m: float
+    steady_angle: float
 
 
 class GuidanceState(NamedTuple):
-    """State of the guidance: virtual target, traversal, cached segment indices, mode."""
+    """State of the guidance: virtual target, traversal, cached segment indices, mode,
+    and the line-inversion counters (time in steady state, inversions done)."""
 
     sigma: float
     direction: int
@@ -82,11 +104,13 @@ class GuidanceState(NamedTuple):
     hint_b: int
     leg: int
     mode: int
+    steady_time: float
+    inversions: int
 
 
 def initial_guidance_state(sigma0: float = 0.0, direction: int = 1) -> GuidanceState:
     """Guidance state with the target at traversal abscissa ``sigma0`` (m), first leg."""
-    return GuidanceState(float(sigma0), int(direction), 0, 0, 0, 1, MODE_FOLLOW)
+    return GuidanceState(float(sigma0), int(direction), 0, 0, 0, 1, MODE_FOLLOW, 0.0, 0)
 
 
 @kernel
@@ -101,17 +125,35 @@ def _advance_target(mission, path, st, sigma_new, hint, hint_a, hint_b):
     if sigma_new < 0.0:
         sigma_new = 0.0
     if sigma_new < L:
-        return GuidanceState(sigma_new, st.direction, hint, hint_a, hint_b, st.leg, st.mode)
+        return GuidanceState(sigma_new, st.direction, hint, hint_a, hint_b, st.leg, st.mode,
+                             st.steady_time, st.inversions)
     more_legs = mission.legs == 0 or st.leg < mission.legs
     if mission.end == END_LOOP and more_legs:
         sigma_next = sigma_new - L if path.closed else 0.0
         return GuidanceState(sigma_next, st.direction, hint, hint_a, hint_b, st.leg + 1,
-                             MODE_FOLLOW)
+                             MODE_FOLLOW, st.steady_time, st.inversions)
     if mission.end == END_REVERSE and more_legs:
         return GuidanceState(0.0, -st.direction, hint, hint_a, hint_b, st.leg + 1,
-                             MODE_FOLLOW)
+                             MODE_FOLLOW, st.steady_time, st.inversions)
     action = mission.end if mission.end <= END_CIRCLE else mission.final
-    return GuidanceState(L, st.direction, hint, hint_a, hint_b, st.leg, _end_mode(action))
+    return GuidanceState(L, st.direction, hint, hint_a, hint_b, st.leg, _end_mode(action),
+                         st.steady_time, st.inversions)
+
+
+@kernel
+def _line_inversion(mission, path, st, y1, beta, phi, dt):
+    """Steady-state timer and the inversion of the target line (paper Sec. 5)."""
+    steady = abs(y1) <= mission.steady_band_m and abs(wrap_angle(beta - phi)) <= \
+        mission.steady_angle
+    steady_time = st.steady_time + dt if steady else 0.0
+    if steady_time < mission.steady_s - 1e-9:  # tolerate the round-off of summed dt
+        return GuidanceState(st.sigma, st.direction, st.hint, st.hint_a, st.hint_b, st.leg,
+                             st.mode, steady_time, st.inversions)
+    if st.inversions < mission.inversions:
+        return GuidanceState(path.length - st.sigma, -st.direction, st.hint, st.hint_a,
+                             st.hint_b, st.leg, st.mode, 0.0, st.inversions + 1)
+    return GuidanceState(st.sigma, st.direction, st.hint, st.hint_a, st.hint_b, st.leg,
+                         _end_mode(mission.final), steady_time, st.inversions)
 
 
 @kernel
@@ -139,14 +181,13 @@ def guidance_step(gains, speed, mission, st, nav, path, dt):
         raise ValueError("guidance_step: dt must be > 0")
     r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint = lapierre_law(
         gains, nav, path, st.sigma, st.direction, st.hint)
-    if st.mode == MODE_STOP:
+    if st.mode != MODE_FOLLOW:
         err = GuidanceErrors(st.sigma, 0.0, s1, y1, beta, phi, c_c, psi_f)
-        return (GuidanceState(st.sigma, st.direction, hint, st.hint_a, st.hint_b, st.leg,
-                              st.mode), 0.0, 0.0, err)
-    if st.mode == MODE_CIRCLE:
-        err = GuidanceErrors(st.sigma, 0.0, s1, y1, beta, phi, c_c, psi_f)
-        return (GuidanceState(st.sigma, st.direction, hint, st.hint_a, st.hint_b, st.leg,
-                              st.mode), mission.circle_u, mission.circle_r, err)
+        held = GuidanceState(st.sigma, st.direction, hint, st.hint_a, st.hint_b, st.leg,
+                             st.mode, st.steady_time, st.inversions)
+        if st.mode == MODE_STOP:
+            return held, 0.0, 0.0, err
+        return held, mission.circle_u, mission.circle_r, err
     hint_a = st.hint_a
     hint_b = st.hint_b
     c_max = 0.0
@@ -155,6 +196,8 @@ def guidance_step(gains, speed, mission, st, nav, path, dt):
             path, st.sigma, st.sigma + speed.horizon, st.direction, hint_a, hint_b)
     u_ref = adapted_speed(speed, r_ref, c_max)
     new = _advance_target(mission, path, st, st.sigma + s_dot * dt, hint, hint_a, hint_b)
+    if mission.inversions > 0 and new.mode == MODE_FOLLOW:
+        new = _line_inversion(mission, path, new, y1, beta, phi, dt)
     err = GuidanceErrors(st.sigma, s_dot, s1, y1, beta, phi, c_c, psi_f)
     if new.mode != MODE_FOLLOW:
         u_ref = 0.0 if new.mode == MODE_STOP else mission.circle_u

@@ -38,7 +38,7 @@ COLUMNS = (
     "t", "x", "y", "psi", "u", "v", "r", "U", "chi", "s", "s1", "y1", "beta", "phi",
     "u_ref", "r_ref", "n", "delta",
     # extras, after the contract columns of SPEC 3.2
-    "r_cmd", "s_dot", "c_c", "psi_f", "mode", "leg", "direction",
+    "r_cmd", "s_dot", "c_c", "psi_f", "mode", "leg", "direction", "inversions",
 )
 """Columns of the trajectory record (SPEC 3.2 order first)."""
 
@@ -119,7 +119,7 @@ def closed_loop_step(sp, path, st):
         st.step * sp.dt, veh.x, veh.y, veh.psi, veh.u, veh.v, veh.r, U, chi,
         err.s, err.s1, err.y1, err.beta, err.phi, u_ref, r_ref, veh.n, veh.delta,
         r_cmd, err.s_dot, err.c_c, err.psi_f, float(gui.mode), float(gui.leg),
-        float(gui.direction),
+        float(gui.direction), float(gui.inversions),
     )
     veh = charlie_rk4_step(sp.vehicle, veh, sp.current_n, sp.current_e, sp.dt)
     new = SimState(veh, gui, integral_u, integral_r, u_ref, r_ref, err, st.step + 1)

@@ -176,8 +176,13 @@ class NavigationSection(_Section):
 
 
 class MissionSection(_Section):
-    """``[mission]``: what happens at the path end."""
+    """``[mission]``: what happens at the path end; or a line-inversion trial."""
 
+    kind: Literal["path", "line_inversion"] = "path"
+    maneuvers: int = Field(6, ge=1, le=1000, description="line inversions (U-turns)")
+    steady_s: float = Field(60.0, gt=0, description="steady state before each inversion (s)")
+    steady_band_m: float = Field(0.5, gt=0, description="|y1| band of the steady trigger")
+    steady_angle_deg: float = Field(5.0, gt=0, le=90, description="|beta - phi| band")
     end: Literal["stop", "circle", "reverse", "loop"] = "circle"
     legs: int = Field(1, ge=0, description="path traversals for reverse/loop (0: no limit)")
     final: Literal["stop", "circle"] = Field("circle", description="after the last leg")
@@ -212,6 +217,12 @@ class Scenario(_Section):
     navigation: NavigationSection = NavigationSection()
     mission: MissionSection = MissionSection()
     simulation: SimulationSection = SimulationSection()
+
+    @model_validator(mode="after")
+    def _inversion_on_a_line(self):
+        if self.mission.kind == "line_inversion" and self.path.kind != "line":
+            raise ValueError("mission.kind = 'line_inversion' needs path.kind = 'line'")
+        return self
 
     @model_validator(mode="after")
     def _rates(self):

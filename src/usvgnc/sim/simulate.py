@@ -105,8 +105,10 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
     speed = SpeedParams(s.u_bar, s.u_min, s.u_max, math.radians(s.r_sat_deg_s), s.k_u,
                         s.horizon, s.adaptation)
     m = sc.mission
-    mission = MissionParams(_END_CODES[m.end], m.legs, _END_CODES[m.final],
-                            math.radians(m.circle_yaw_rate_deg_s), m.circle_speed)
+    mission = MissionParams(
+        _END_CODES[m.end], m.legs, _END_CODES[m.final], math.radians(m.circle_yaw_rate_deg_s),
+        m.circle_speed, m.maneuvers if m.kind == "line_inversion" else 0, m.steady_s,
+        m.steady_band_m, math.radians(m.steady_angle_deg))
     dt = sc.simulation.dt
     every = round(1.0 / (g.rate_hz * dt))
     sp = SimParams(vp, controller_params(sc, vp), gains, speed, mission,
