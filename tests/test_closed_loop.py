@@ -154,7 +154,7 @@ def test_line_inversion_mission_inverts_after_each_steady_period():
         before = slice(e - 399, e + 1)  # row e holds the last pre-inversion errors
         assert np.all(np.abs(r["y1"][before]) <= 0.5)
     # direction flips at each inversion and the vehicle U-turns back onto the line
-    assert np.all(np.diff(r["direction"][events - 1 : events + 1], axis=0) != 0)
+    assert np.all(r["direction"][events] == -r["direction"][events - 1])
     stopped = np.flatnonzero(r["mode"] == 2)
     assert stopped.size and r.t[stopped[0]] - r.t[events[-1]] >= 40.0
 
