@@ -5,6 +5,10 @@ plain function on numbers decorated with :func:`kernel`. The single-vehicle simu
 the batched simulator call the very same compiled functions, so there is one source of
 truth for every equation. Set ``NUMBA_DISABLE_JIT=1`` to run them as plain Python (for
 debugging or coverage).
+
+Caveat of numba's on-disk cache: a cached kernel is invalidated when *its own* source file
+changes, not when a kernel it calls (in another file) does. After editing kernels, delete
+the ``*.nbi``/``*.nbc`` files under ``src/usvgnc`` (``find src -name '*.nb?' -delete``).
 """
 
 import numba

@@ -69,6 +69,28 @@ def simulate(
         console.print(f"  {key:<32} {'-' if value is None else f'{value:.3f}'}")
 
 
+@app.command()
+def bench(
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    vehicles: Annotated[int, typer.Option(help="Vehicles in the batch runs.", min=1)] = 10_000,
+    quick: Annotated[bool, typer.Option(help="One repeat per figure.")] = False,
+) -> None:
+    """Throughput of the closed loop: single vehicle, batch on 1 thread and all cores,
+    and the per-step cost on a 1,000,000-point versus a 100-point path."""
+    import json
+
+    from usvgnc.experiments.bench import run_benchmarks
+
+    with console.status("Benchmarking (compiles on first use)..."):
+        result = run_benchmarks(vehicles, quick=quick)
+    if json_out:
+        print(json.dumps(result))
+        return
+    for key, value in result.items():
+        console.print(f"  {key:<32} {value:,.3f}" if isinstance(value, float)
+                      else f"  {key:<32} {value}")
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

@@ -20,6 +20,8 @@ def wrap_angle(a):
 
     ``wrap_angle(pi) == pi`` and ``wrap_angle(-pi) == pi``: the interval is half-open at -pi.
     """
+    if -math.pi < a <= math.pi:  # the common case, without a division
+        return a
     # Python's float modulo is floored: w lands in [0, 2pi]; w == 0 maps to +pi so that
     # -pi is never returned, and w == 2pi (rounding of a tiny negative) is +pi too.
     w = (a + math.pi) % TWO_PI

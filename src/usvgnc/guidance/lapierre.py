@@ -31,7 +31,7 @@ from usvgnc._jit import kernel
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.paths.core import path_point
 
-__all__ = ["LapierreGains", "course_over_ground", "lapierre_law", "path_errors"]
+__all__ = ["LapierreGains", "lapierre_law"]
 
 _U_COURSE_MIN = 0.05
 """Below this ground speed (m/s) the course is ill-defined: use the heading instead."""
@@ -65,25 +65,6 @@ class LapierreGains(NamedTuple):
 
 
 @kernel
-def course_over_ground(nav):
-    """Ground speed ``U`` (m/s) and course ``chi`` (rad); the heading when nearly still."""
-    U = math.hypot(nav.vx, nav.vy)
-    if U < _U_COURSE_MIN:
-        return U, nav.psi
-    return U, math.atan2(nav.vy, nav.vx)
-
-
-@kernel
-def path_errors(nav, xp, yp, psi_f):
-    """Along- and cross-track errors ``(s1, y1)`` of the vehicle in the frame at P (m)."""
-    dx = nav.x - xp
-    dy = nav.y - yp
-    cf = math.cos(psi_f)
-    sf = math.sin(psi_f)
-    return cf * dx + sf * dy, -sf * dx + cf * dy
-
-
-@kernel
 def _eta(nav, U):
     """Eq. 2: rate factor between heading rate and course rate, floored at ``_ETA_MIN``."""
     if U < _U_COURSE_MIN:
@@ -102,13 +83,27 @@ def lapierre_law(gains, nav, path, sigma, direction, hint):
     integrates ``s_dot`` (see :mod:`usvgnc.guidance.mission`).
     """
     xp, yp, psi_f, c_c, _g_c, hint = path_point(path, sigma, direction, hint)
-    s1, y1 = path_errors(nav, xp, yp, psi_f)
-    U, chi = course_over_ground(nav)
-    beta = wrap_angle(chi - psi_f)
+    cf = math.cos(psi_f)
+    sf = math.sin(psi_f)
+    dx = nav.x - xp
+    dy = nav.y - yp
+    s1 = cf * dx + sf * dy
+    y1 = -sf * dx + cf * dy
+    # Ground velocity rotated into the Serret-Frenet frame: (U cos beta, U sin beta),
+    # so beta = chi - psi_f comes wrapped from one atan2.
+    U = math.hypot(nav.vx, nav.vy)
+    if U < _U_COURSE_MIN:
+        u_cos_beta = U * math.cos(nav.psi - psi_f)
+        u_sin_beta = U * math.sin(nav.psi - psi_f)
+        beta = wrap_angle(nav.psi - psi_f)
+    else:
+        u_cos_beta = cf * nav.vx + sf * nav.vy
+        u_sin_beta = -sf * nav.vx + cf * nav.vy
+        beta = math.atan2(u_sin_beta, u_cos_beta)
     th = math.tanh(gains.k_phi * y1)
     phi = -gains.psi_a * th
-    s_dot = U * math.cos(beta) + gains.k2 * s1
-    y1_dot = -c_c * s_dot * s1 + U * math.sin(beta)
+    s_dot = u_cos_beta + gains.k2 * s1
+    y1_dot = -c_c * s_dot * s1 + u_sin_beta
     phi_dot = -gains.psi_a * gains.k_phi * (1.0 - th * th) * y1_dot
     eta = _eta(nav, U) if gains.use_current else 1.0
     r_ref = (phi_dot - gains.k1 * wrap_angle(beta - phi) + c_c * s_dot) / eta

@@ -1,0 +1,137 @@
+"""Throughput benchmarks of the closed loop (``usvgnc bench``, SPEC 3.4 and 4).
+
+Every figure is vehicle-steps per second of the full closed loop: path query, guidance,
+speed adaptation, dynamic controllers and RK4 dynamics, with ideal navigation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numba
+import numpy as np
+
+from usvgnc.experiments.batch import build_batch, run_built_batch
+from usvgnc.paths.core import Path
+from usvgnc.sim.kernel import allocate_record, run_closed_loop
+from usvgnc.sim.scenario import parse_scenario
+from usvgnc.sim.simulate import build_sim
+
+__all__ = ["run_benchmarks"]
+
+_DURATION_S = 300.0
+_DT = 0.1
+
+
+def _scenario(i: int, duration: float = _DURATION_S):
+    """A varied but deterministic approach to the paper's bell path."""
+    return parse_scenario({
+        "path": {"kind": "bell", "variant": "paper"},
+        "initial": {"x": -20.0 + (i % 7), "y": -25.0 + (i % 11), "psi_deg": 40.0 + i % 40},
+        "guidance": {"psi_a_deg": 30.0 + (i % 61)},
+        "speed": {"adaptation": bool(i % 2)},
+        "mission": {"end": "circle"},
+        "simulation": {"duration": duration, "dt": _DT},
+    })
+
+
+def _best_of(fn, repeats: int) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def single_steps_per_s(repeats: int = 5) -> float:
+    """The plain single-vehicle simulator (compiled loop writing every record)."""
+    sp, path, st = build_sim(_scenario(1))
+    out = allocate_record(round(_DURATION_S / _DT) + 1)
+    run_closed_loop(sp, path.arrays, st, out)  # compile / warm
+    return out.shape[0] / _best_of(lambda: run_closed_loop(sp, path.arrays, st, out), repeats)
+
+
+def batch_steps_per_s(n_vehicles: int, threads: int | None, repeats: int = 3) -> float:
+    """Batched closed loop, metrics folded online, on ``threads`` threads."""
+    batch = build_batch([_scenario(i) for i in range(min(n_vehicles, 64))])
+    reps = -(-n_vehicles // len(batch))
+    for name in ("params", "states"):
+        items = list(getattr(batch, name))
+        typed = type(getattr(batch, name))()
+        for _ in range(reps):
+            for item in items:
+                typed.append(item)
+        setattr(batch, name, typed)
+    batch.path_index = np.tile(batch.path_index, reps)
+    batch.n_steps = np.tile(batch.n_steps, reps)
+    batch.dts = np.tile(batch.dts, reps)
+    run_built_batch(_trim(batch, 2), threads)  # compile / warm
+    steps = float(np.sum(batch.n_steps))
+    return steps / _best_of(lambda: run_built_batch(batch, threads), repeats)
+
+
+def _trim(batch, n):
+    from copy import copy
+
+    from numba.typed import List
+
+    small = copy(batch)
+    small.params = List(list(batch.params)[:n])
+    small.states = List(list(batch.states)[:n])
+    small.path_index = batch.path_index[:n]
+    small.n_steps = batch.n_steps[:n]
+    small.dts = batch.dts[:n]
+    return small
+
+
+def _wavy_path(n_points: int, spacing_m: float = 5.0) -> Path:
+    """A gently meandering path of ``n_points`` samples ``spacing_m`` apart."""
+    s = np.arange(n_points) * spacing_m
+    c = 0.02 * np.sin(2.0 * np.pi * s / 400.0)
+    psi = np.concatenate([[0.0], np.cumsum(0.5 * (c[1:] + c[:-1]) * np.diff(s))])
+    dx = np.cos(psi)
+    dy = np.sin(psi)
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (dx[1:] + dx[:-1]) * np.diff(s))])
+    y = np.concatenate([[0.0], np.cumsum(0.5 * (dy[1:] + dy[:-1]) * np.diff(s))])
+    return Path(s, x, y, psi, c)
+
+
+def path_length_ratio(repeats: int = 5) -> dict:
+    """Per-step cost on a 1,000,000-point path over a 100-point path (same spacing)."""
+    sc = parse_scenario({"path": {"kind": "line", "points": [[0.0, 0.0], [1.0, 0.0]]},
+                         "initial": {"x": 0.0, "y": -5.0, "psi_deg": 0.0},
+                         "mission": {"end": "circle"},
+                         "simulation": {"duration": 400.0, "dt": _DT}})
+    sp, _, st = build_sim(sc)
+    out = allocate_record(round(400.0 / _DT) + 1)
+    cost = {}
+    for n in (100, 1_000_000):
+        arrays = _wavy_path(n).arrays
+        run_closed_loop(sp, arrays, st, out)
+        cost[n] = _best_of(lambda a=arrays: run_closed_loop(sp, a, st, out), repeats)
+    return {"per_step_100_s": cost[100] / out.shape[0],
+            "per_step_1e6_s": cost[1_000_000] / out.shape[0],
+            "path_length_ratio": cost[1_000_000] / cost[100]}
+
+
+def run_benchmarks(n_batch: int = 10_000, quick: bool = False) -> dict:
+    """All throughput figures of SPEC 3.4 as one JSON-ready dict."""
+    repeats = 1 if quick else 3
+    single = single_steps_per_s(repeats + 2)
+    one = batch_steps_per_s(n_batch, 1, repeats)
+    cores = numba.config.NUMBA_NUM_THREADS
+    allc = batch_steps_per_s(n_batch, cores, repeats)
+    lengths = path_length_ratio(repeats + 2)
+    return {
+        "single_steps_per_s": single,
+        "batch_1thread_steps_per_s": one,
+        "batch_all_cores_steps_per_s": allc,
+        "batch_vehicles": n_batch,
+        "threads": cores,
+        "batch_over_single": allc / single,
+        "path_length_ratio": lengths["path_length_ratio"],
+        "per_step_100_point_path_ns": lengths["per_step_100_s"] * 1e9,
+        "per_step_1e6_point_path_ns": lengths["per_step_1e6_s"] * 1e9,
+    }
