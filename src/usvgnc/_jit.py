@@ -13,11 +13,21 @@ the ``*.nbi``/``*.nbc`` files under ``src/usvgnc`` (``find src -name '*.nb?' -de
 
 import numba
 
-__all__ = ["kernel", "parallel_kernel"]
+__all__ = ["kernel", "loop_kernel", "parallel_kernel"]
 
 
 def kernel(fn):
-    """Compile ``fn`` in nopython mode with an on-disk cache (no fastmath: bit-exact IEEE)."""
+    """Compile ``fn`` in nopython mode with an on-disk cache (no fastmath: bit-exact IEEE).
+
+    Kernels are inlined into their callers at numba-IR level: passing records that hold
+    arrays (a path) across a call costs atomic reference-count updates, which dominate
+    small functions; inlined, they cancel out.
+    """
+    return numba.njit(cache=True, nogil=True, inline="always")(fn)
+
+
+def loop_kernel(fn):
+    """Compile a driver loop (not inlined: the boundary callers see, e.g. a ``prange``)."""
     return numba.njit(cache=True, nogil=True)(fn)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from numba import prange
 from numba.typed import List
 
-from usvgnc._jit import parallel_kernel
+from usvgnc._jit import loop_kernel, parallel_kernel
 from usvgnc.metrics.basic import (
     CONVERGED_Y1_M,
     accumulate,
@@ -26,12 +26,21 @@ from usvgnc.metrics.basic import (
     metrics_from_accumulator,
 )
 from usvgnc.paths.core import PathArrays
-from usvgnc.sim.kernel import COLUMNS, closed_loop_step
+from usvgnc.sim.kernel import COLUMNS, closed_loop_step, run_closed_loop
 from usvgnc.sim.scenario import Scenario
 from usvgnc.sim.simulate import build_sim
 
 __all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_kernel",
            "run_built_batch"]
+
+
+@loop_kernel
+def _run_one(sp, path, st, n_steps, band, acc):
+    """One vehicle for ``n_steps``, its records folded into ``acc``."""
+    for _ in range(n_steps):
+        st, rec = closed_loop_step(sp, path, st)
+        acc = accumulate(acc, rec, band)
+    return acc
 
 
 @parallel_kernel
@@ -47,14 +56,8 @@ def run_batch_kernel(params, worker_paths, path_index, states, n_steps, band, ac
     for w in prange(n_workers):
         paths = worker_paths[np.int64(w)]
         for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
-            path = paths[path_index[i]]
-            sp = params[i]
-            st = states[i]
-            acc = accs[i]
-            for _ in range(n_steps[i]):
-                st, rec = closed_loop_step(sp, path, st)
-                acc = accumulate(acc, rec, band)
-            accs[i] = acc
+            accs[i] = _run_one(params[i], paths[path_index[i]], states[i], n_steps[i], band,
+                               accs[i])
 
 
 @parallel_kernel
@@ -66,13 +69,7 @@ def record_batch_kernel(params, worker_paths, path_index, states, out):
     for w in prange(n_workers):
         paths = worker_paths[np.int64(w)]
         for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
-            path = paths[path_index[i]]
-            sp = params[i]
-            st = states[i]
-            for k in range(out.shape[1]):
-                st, rec = closed_loop_step(sp, path, st)
-                for j in range(len(rec)):
-                    out[i, k, j] = rec[j]
+            run_closed_loop(params[i], paths[path_index[i]], states[i], out[i])
 
 
 class BatchInput:

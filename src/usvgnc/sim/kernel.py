@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel
+from usvgnc._jit import kernel, loop_kernel
 from usvgnc.control.dynamic import surge_control, yaw_rate_control
 from usvgnc.guidance.mission import guidance_step
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
@@ -126,7 +126,7 @@ def closed_loop_step(sp, path, st):
     return new, record
 
 
-@kernel
+@loop_kernel
 def run_closed_loop(sp, path, st, out):
     """Run ``out.shape[0]`` steps from ``st``, writing one record per row of ``out``.
 
