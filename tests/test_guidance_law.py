@@ -26,10 +26,11 @@ def line():
 
 def test_errors_in_the_serret_frenet_frame():
     # Line heading north; vehicle 5 m ahead of the target and 3 m to starboard (east).
-    r, s_dot, s1, y1, beta, phi, c_c, psi_f, _ = lapierre_law(
+    r, s_dot, s1, y1, beta, phi, c_c, psi_f, x_p, y_p, _ = lapierre_law(
         GAINS, nav_at(105.0, 3.0, 0.0, 1.0), line(), 100.0, 1, 0)
     assert math.isclose(s1, 5.0) and math.isclose(y1, 3.0)
     assert beta == 0.0 and psi_f == 0.0 and c_c == 0.0
+    assert (x_p, y_p) == (100.0, 0.0)
     assert math.isclose(phi, -GAINS.psi_a * math.tanh(0.3 * 3.0))  # eq. 7
     assert math.isclose(s_dot, 1.0 + 1.0 * 5.0)  # eq. 9
     # eq. 8 by hand: phi' = -psi_a k_phi sech^2 * (U sin beta - c s' s1) = 0 here

@@ -13,7 +13,7 @@ the ``*.nbi``/``*.nbc`` files under ``src/usvgnc`` (``find src -name '*.nb?' -de
 
 import numba
 
-__all__ = ["kernel", "loop_kernel", "parallel_kernel"]
+__all__ = ["kernel", "parallel_kernel", "standalone_kernel"]
 
 
 def kernel(fn):
@@ -26,8 +26,10 @@ def kernel(fn):
     return numba.njit(cache=True, nogil=True, inline="always")(fn)
 
 
-def loop_kernel(fn):
-    """Compile a driver loop (not inlined: the boundary callers see, e.g. a ``prange``)."""
+def standalone_kernel(fn):
+    """Compile ``fn`` on its own, called rather than inlined: driver loops (so that a
+    ``prange`` caller sees one call) and large matrix code such as the EKF, whose inlining
+    would multiply the compile time of every closed loop for no run-time gain."""
     return numba.njit(cache=True, nogil=True)(fn)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from numba import prange
 from numba.typed import List
 
-from usvgnc._jit import loop_kernel, parallel_kernel
+from usvgnc._jit import parallel_kernel, standalone_kernel
 from usvgnc.metrics.basic import (
     CONVERGED_Y1_M,
     accumulate,
@@ -28,23 +28,23 @@ from usvgnc.metrics.basic import (
 from usvgnc.paths.core import PathArrays
 from usvgnc.sim.kernel import COLUMNS, closed_loop_step, run_closed_loop
 from usvgnc.sim.scenario import Scenario
-from usvgnc.sim.simulate import build_sim
+from usvgnc.sim.simulate import build_sim, n_rows
 
 __all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_kernel",
            "run_built_batch"]
 
 
-@loop_kernel
-def _run_one(sp, path, st, n_steps, band, acc):
+@standalone_kernel
+def _run_one(sp, path, noise, st, n_steps, band, acc):
     """One vehicle for ``n_steps``, its records folded into ``acc``."""
     for _ in range(n_steps):
-        st, rec = closed_loop_step(sp, path, st)
+        st, rec = closed_loop_step(sp, path, noise, st)
         acc = accumulate(acc, rec, band)
     return acc
 
 
 @parallel_kernel
-def run_batch_kernel(params, worker_paths, path_index, states, n_steps, band, accs):
+def run_batch_kernel(params, worker_paths, path_index, noises, states, n_steps, band, accs):
     """Run vehicle ``i`` for ``n_steps[i]`` steps on its path; ``accs[i]`` gets its metrics.
 
     The vehicles are split into ``len(worker_paths)`` contiguous chunks run in parallel;
@@ -56,12 +56,12 @@ def run_batch_kernel(params, worker_paths, path_index, states, n_steps, band, ac
     for w in prange(n_workers):
         paths = worker_paths[np.int64(w)]
         for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
-            accs[i] = _run_one(params[i], paths[path_index[i]], states[i], n_steps[i], band,
-                               accs[i])
+            accs[i] = _run_one(params[i], paths[path_index[i]], noises[i], states[i],
+                               n_steps[i], band, accs[i])
 
 
 @parallel_kernel
-def record_batch_kernel(params, worker_paths, path_index, states, out):
+def record_batch_kernel(params, worker_paths, path_index, noises, states, out):
     """Like :func:`run_batch_kernel` but keeps every record: ``out[i, k]`` is step k of
     vehicle i (all vehicles run ``out.shape[1]`` steps)."""
     n = len(states)
@@ -69,14 +69,15 @@ def record_batch_kernel(params, worker_paths, path_index, states, out):
     for w in prange(n_workers):
         paths = worker_paths[np.int64(w)]
         for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
-            run_closed_loop(params[i], paths[path_index[i]], states[i], out[i])
+            run_closed_loop(params[i], paths[path_index[i]], noises[i], states[i], out[i])
 
 
 class BatchInput:
     """Typed inputs of :func:`run_batch_kernel`, built once from scenarios."""
 
-    def __init__(self, params, paths, path_index, states, n_steps, dts):
+    def __init__(self, params, paths, path_index, noises, states, n_steps, dts):
         self.params = params
+        self.noises = noises
         self.paths = paths
         self.path_index = path_index
         self.states = states
@@ -89,23 +90,24 @@ class BatchInput:
 
 def build_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -> BatchInput:
     """Build every vehicle; identical ``[path]`` sections share one path."""
-    params, paths, states = List(), List(), List()
+    params, paths, noises, states = List(), List(), List(), List()
     path_index = np.empty(len(scenarios), dtype=np.int64)
     n_steps = np.empty(len(scenarios), dtype=np.int64)
     dts = np.empty(len(scenarios))
     seen: dict[str, int] = {}
     for i, sc in enumerate(scenarios):
-        sp, path, st = build_sim(sc, base_dir)
+        sp, path, st, noise = build_sim(sc, base_dir)
         key = sc.path.model_dump_json()
         if key not in seen:
             seen[key] = len(paths)
             paths.append(path.arrays)
         path_index[i] = seen[key]
         params.append(sp)
+        noises.append(noise)
         states.append(st)
-        n_steps[i] = round(sc.simulation.duration / sc.simulation.dt) + 1
+        n_steps[i] = n_rows(sc)
         dts[i] = sc.simulation.dt
-    return BatchInput(params, paths, path_index, states, n_steps, dts)
+    return BatchInput(params, paths, path_index, noises, states, n_steps, dts)
 
 
 def run_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
@@ -132,7 +134,7 @@ def record_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
     n_threads = _thread_count(threads, len(batch))
     with _threads(n_threads):
         record_batch_kernel(batch.params, _worker_paths(batch, n_threads), batch.path_index,
-                            batch.states, out)
+                            batch.noises, batch.states, out)
     return out
 
 
@@ -167,6 +169,6 @@ def run_built_batch(batch: BatchInput, threads: int | None = None,
     n_threads = _thread_count(threads, len(batch))
     with _threads(n_threads):
         run_batch_kernel(batch.params, _worker_paths(batch, n_threads), batch.path_index,
-                         batch.states, batch.n_steps, float(band_m), accs)
+                         batch.noises, batch.states, batch.n_steps, float(band_m), accs)
     return [metrics_from_accumulator(a, float(dt), band_m)
             for a, dt in zip(accs, batch.dts, strict=True)]

@@ -47,17 +47,18 @@ def _best_of(fn, repeats: int) -> float:
 
 def single_steps_per_s(repeats: int = 5) -> float:
     """The plain single-vehicle simulator (compiled loop writing every record)."""
-    sp, path, st = build_sim(_scenario(1))
+    sp, path, st, noise = build_sim(_scenario(1))
     out = allocate_record(round(_DURATION_S / _DT) + 1)
-    run_closed_loop(sp, path.arrays, st, out)  # compile / warm
-    return out.shape[0] / _best_of(lambda: run_closed_loop(sp, path.arrays, st, out), repeats)
+    run_closed_loop(sp, path.arrays, noise, st, out)  # compile / warm
+    return out.shape[0] / _best_of(lambda: run_closed_loop(sp, path.arrays, noise, st, out),
+                                   repeats)
 
 
 def batch_steps_per_s(n_vehicles: int, threads: int | None, repeats: int = 3) -> float:
     """Batched closed loop, metrics folded online, on ``threads`` threads."""
     batch = build_batch([_scenario(i) for i in range(min(n_vehicles, 64))])
     reps = -(-n_vehicles // len(batch))
-    for name in ("params", "states"):
+    for name in ("params", "noises", "states"):
         items = list(getattr(batch, name))
         typed = type(getattr(batch, name))()
         for _ in range(reps):
@@ -79,6 +80,7 @@ def _trim(batch, n):
 
     small = copy(batch)
     small.params = List(list(batch.params)[:n])
+    small.noises = List(list(batch.noises)[:n])
     small.states = List(list(batch.states)[:n])
     small.path_index = batch.path_index[:n]
     small.n_steps = batch.n_steps[:n]
@@ -104,13 +106,13 @@ def path_length_ratio(repeats: int = 5) -> dict:
                          "initial": {"x": 0.0, "y": -5.0, "psi_deg": 0.0},
                          "mission": {"end": "circle"},
                          "simulation": {"duration": 400.0, "dt": _DT}})
-    sp, _, st = build_sim(sc)
+    sp, _, st, noise = build_sim(sc)
     out = allocate_record(round(400.0 / _DT) + 1)
     cost = {}
     for n in (100, 1_000_000):
         arrays = _wavy_path(n).arrays
-        run_closed_loop(sp, arrays, st, out)
-        cost[n] = _best_of(lambda a=arrays: run_closed_loop(sp, a, st, out), repeats)
+        run_closed_loop(sp, arrays, noise, st, out)
+        cost[n] = _best_of(lambda a=arrays: run_closed_loop(sp, a, noise, st, out), repeats)
     return {"per_step_100_s": cost[100] / out.shape[0],
             "per_step_1e6_s": cost[1_000_000] / out.shape[0],
             "path_length_ratio": cost[1_000_000] / cost[100]}

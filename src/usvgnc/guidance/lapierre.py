@@ -78,8 +78,9 @@ def _eta(nav, U):
 def lapierre_law(gains, nav, path, sigma, direction, hint):
     """Evaluate eqs. 7-9 at the virtual target ``sigma`` (traversal abscissa, m).
 
-    Returns ``(r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint)``: the reference yaw rate
-    (rad/s), the target speed (m/s), the errors and the segment index to cache. The caller
+    Returns ``(r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, x_p, y_p, hint)``: the
+    reference yaw rate (rad/s), the target speed (m/s), the errors, the target point and
+    the segment index to cache. The caller
     integrates ``s_dot`` (see :mod:`usvgnc.guidance.mission`).
     """
     xp, yp, psi_f, c_c, _g_c, hint = path_point(path, sigma, direction, hint)
@@ -107,4 +108,4 @@ def lapierre_law(gains, nav, path, sigma, direction, hint):
     phi_dot = -gains.psi_a * gains.k_phi * (1.0 - th * th) * y1_dot
     eta = _eta(nav, U) if gains.use_current else 1.0
     r_ref = (phi_dot - gains.k1 * wrap_angle(beta - phi) + c_c * s_dot) / eta
-    return r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint
+    return r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, xp, yp, hint

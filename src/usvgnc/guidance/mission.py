@@ -179,10 +179,10 @@ def guidance_step(gains, speed, mission, st, nav, path, dt):
     """
     if dt <= 0.0:
         raise ValueError("guidance_step: dt must be > 0")
-    r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, hint = lapierre_law(
+    r_ref, s_dot, s1, y1, beta, phi, c_c, psi_f, x_p, y_p, hint = lapierre_law(
         gains, nav, path, st.sigma, st.direction, st.hint)
     if st.mode != MODE_FOLLOW:
-        err = GuidanceErrors(st.sigma, 0.0, s1, y1, beta, phi, c_c, psi_f)
+        err = GuidanceErrors(st.sigma, 0.0, s1, y1, beta, phi, c_c, psi_f, x_p, y_p)
         held = GuidanceState(st.sigma, st.direction, hint, st.hint_a, st.hint_b, st.leg,
                              st.mode, st.steady_time, st.inversions)
         if st.mode == MODE_STOP:
@@ -198,7 +198,7 @@ def guidance_step(gains, speed, mission, st, nav, path, dt):
     new = _advance_target(mission, path, st, st.sigma + s_dot * dt, hint, hint_a, hint_b)
     if mission.inversions > 0 and new.mode == MODE_FOLLOW:
         new = _line_inversion(mission, path, new, y1, beta, phi, dt)
-    err = GuidanceErrors(st.sigma, s_dot, s1, y1, beta, phi, c_c, psi_f)
+    err = GuidanceErrors(st.sigma, s_dot, s1, y1, beta, phi, c_c, psi_f, x_p, y_p)
     if new.mode != MODE_FOLLOW:
         u_ref = 0.0 if new.mode == MODE_STOP else mission.circle_u
         r_ref = 0.0 if new.mode == MODE_STOP else mission.circle_r

@@ -52,3 +52,5 @@ class GuidanceErrors(NamedTuple):
     phi: float
     c_c: float
     psi_f: float
+    x_p: float
+    y_p: float

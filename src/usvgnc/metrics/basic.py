@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel, loop_kernel
+from usvgnc._jit import kernel, standalone_kernel
 from usvgnc.sim.kernel import (
     C_GROUND_SPEED,
     C_LEG,
@@ -122,7 +122,7 @@ def accumulate(a, rec, band):
     )
 
 
-@loop_kernel
+@standalone_kernel
 def _accumulate_rows(a, data, band):
     for k in range(data.shape[0]):
         a = accumulate(a, data[k], band)

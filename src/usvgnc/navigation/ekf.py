@@ -80,7 +80,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel
+from usvgnc._jit import standalone_kernel
 from usvgnc.errors import ConfigError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.types import NavSolution
@@ -229,7 +229,7 @@ class EkfState(NamedTuple):
 # --------------------------------------------------------------------------- maths
 
 
-@kernel
+@standalone_kernel
 def process_model(p, xs, n, delta):
     """Continuous-time ``f(X, n, delta)`` of the module doc; returns ``X'`` (7,)."""
     psi = xs[IPSI]
@@ -246,7 +246,7 @@ def process_model(p, xs, n, delta):
     return f
 
 
-@kernel
+@standalone_kernel
 def process_jacobian(p, xs, n, delta):
     """Jacobian ``A = df/dX`` (7, 7) at ``X``.
 
@@ -272,7 +272,7 @@ def process_jacobian(p, xs, n, delta):
     return A
 
 
-@kernel
+@standalone_kernel
 def _matmul(A, B):
     m, q = A.shape
     q2 = B.shape[1]
@@ -286,7 +286,7 @@ def _matmul(A, B):
     return out
 
 
-@kernel
+@standalone_kernel
 def _matmul_bt(A, B):
     """``A @ B.T``."""
     m, q = A.shape
@@ -301,7 +301,7 @@ def _matmul_bt(A, B):
     return out
 
 
-@kernel
+@standalone_kernel
 def _symmetrise(P):
     n = P.shape[0]
     out = np.empty_like(P)
@@ -314,7 +314,7 @@ def _symmetrise(P):
     return out
 
 
-@kernel
+@standalone_kernel
 def _process_noise_diag(p):
     qc = np.empty(NX)
     qc[IX] = p.q_pos
@@ -327,7 +327,7 @@ def _process_noise_diag(p):
     return qc
 
 
-@kernel
+@standalone_kernel
 def _rk4_mean(p, xs, n, delta, h):
     k1 = process_model(p, xs, n, delta)
     k2 = process_model(p, xs + 0.5 * h * k1, n, delta)
@@ -336,7 +336,7 @@ def _rk4_mean(p, xs, n, delta, h):
     return xs + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@kernel
+@standalone_kernel
 def _predict_once(p, xs, P, n, delta, h):
     A = process_jacobian(p, xs, n, delta)
     AA = _matmul(A, A)
@@ -358,7 +358,7 @@ def _predict_once(p, xs, P, n, delta, h):
     return _rk4_mean(p, xs, n, delta, h), Pn
 
 
-@kernel
+@standalone_kernel
 def _inv_small(S):
     m = S.shape[0]
     out = np.empty((m, m))
@@ -373,7 +373,7 @@ def _inv_small(S):
     return out
 
 
-@kernel
+@standalone_kernel
 def _gated_update(xs, P, H, R, nu, gate):
     """Joseph-form update with a Mahalanobis gate.
 
@@ -399,7 +399,7 @@ def _gated_update(xs, P, H, R, nu, gate):
     return xn, _symmetrise(Pn), d2, True
 
 
-@kernel
+@standalone_kernel
 def _reset_block(P, i, var):
     """Forget every correlation of state ``i`` and set its variance (initialisation)."""
     Pn = P.copy()
@@ -413,7 +413,7 @@ def _reset_block(P, i, var):
 # --------------------------------------------------------------------------- kernels
 
 
-@kernel
+@standalone_kernel
 def ekf_predict(p, st, n, delta, dt):
     """Propagate the filter over ``dt`` (s) with the actuators ``n``, ``delta`` held.
 
@@ -438,7 +438,7 @@ def ekf_predict(p, st, n, delta, dt):
                     st.pos_init, st.psi_init, st.gps_reject_run, st.compass_reject_run)
 
 
-@kernel
+@standalone_kernel
 def _gps_model(p, xs):
     """Predicted fix ``h(X)`` and its Jacobian (2, 7), latency ``tau`` compensated."""
     tau = p.gps_latency_s
@@ -462,7 +462,7 @@ def _gps_model(p, xs):
     return hx, hy, H
 
 
-@kernel
+@standalone_kernel
 def _gps_reset(p, st, zx, zy):
     """Position from a fix (extrapolated forward by the latency), uncorrelated."""
     xs = st.xhat.copy()
@@ -474,7 +474,7 @@ def _gps_reset(p, st, zx, zy):
     return xs, P
 
 
-@kernel
+@standalone_kernel
 def ekf_update_gps(p, st, zx, zy):
     """Update with a GPS fix ``(zx, zy)`` (m, NED) of age ``p.gps_latency_s``.
 
@@ -506,13 +506,13 @@ def ekf_update_gps(p, st, zx, zy):
                     st.pos_init, st.psi_init, run, st.compass_reject_run), False
 
 
-@kernel
+@standalone_kernel
 def heading_innovation(psi_hat, zpsi):
     """Compass residual ``wrap(z - psi_hat)`` in (-pi, pi] (never the raw difference)."""
     return wrap_angle(zpsi - psi_hat)
 
 
-@kernel
+@standalone_kernel
 def ekf_update_compass(p, st, zpsi):
     """Update with a compass heading ``zpsi`` (rad); the residual is wrapped.
 
@@ -546,7 +546,7 @@ def ekf_update_compass(p, st, zpsi):
                     st.pos_init, st.psi_init, st.gps_reject_run, run), False
 
 
-@kernel
+@standalone_kernel
 def ekf_update_gyro(p, st, zr):
     """Update with a gyro yaw rate ``zr`` (rad/s). Returns ``(state, accepted)``."""
     H = np.zeros((1, NX))
@@ -564,7 +564,7 @@ def ekf_update_gyro(p, st, zr):
                     st.pos_init, st.psi_init, st.gps_reject_run, st.compass_reject_run), False
 
 
-@kernel
+@standalone_kernel
 def ekf_solution(st):
     """The estimate as a :class:`~usvgnc.guidance.types.NavSolution` (ground velocity
     ``vx = u cos psi + c_n``, ``vy = u sin psi + c_e``)."""

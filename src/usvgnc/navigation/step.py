@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel
+from usvgnc._jit import standalone_kernel
 from usvgnc.errors import ConfigError
 from usvgnc.navigation.ekf import (
     NX,
@@ -137,7 +137,7 @@ def initial_nav_state(nav_params: NavParams, x0: float, y0: float, psi0: float, 
     return NavState(initial_ekf_state(nav_params.ekf, x0, y0, psi0, u0, r0), buf, GPS_NONE)
 
 
-@kernel
+@standalone_kernel
 def navigation_step(nav_params, nav_state, truth, current_n, current_e, n, delta, k, noise,
                     dt):
     """One navigation step: sensors at step ``k``, EKF predict + updates, estimate out.
@@ -199,7 +199,7 @@ class NavReplay(NamedTuple):
     gps_age_s: np.ndarray
 
 
-@kernel
+@standalone_kernel
 def _replay(nav_params, nav_state, truth, current, noise, dt, xhat, P, event, age):
     for k in range(truth.shape[0]):
         veh = VehicleState(truth[k, 0], truth[k, 1], truth[k, 2], truth[k, 3], truth[k, 4],

@@ -3,10 +3,15 @@ controllers -> actuators -> vehicle.
 
 Per step of ``dt``:
 
-1. navigation solution (ideal: the true state);
+1. navigation solution: the true state (``nav_mode = NAV_IDEAL``) or the EKF estimate from
+   simulated sensors (``NAV_EKF``, :func:`usvgnc.navigation.step.navigation_step`); with
+   the EKF, once no GPS fix has been accepted for ``gps_timeout_s`` the vehicle takes the
+   degraded-navigation safe action (slow down and hold its heading, or stop) until fixes
+   return;
 2. every ``guidance_every`` steps, the guidance step (eqs. 7-11 and path-end logic) with
    period ``guidance_every * dt``; its references are held in between;
-3. surge PI -> ``n``, yaw-rate PI (scheduled on that ``n``) -> ``delta`` command;
+3. surge PI -> ``n``, yaw-rate PI (scheduled on that ``n``) -> ``delta`` command, both
+   fed back with the navigation solution's surge and yaw rate;
 4. actuator limits (rudder angle and rate, propeller range);
 5. RK4 integration of eqs. 1, 5, 6 over ``dt`` with the actuators held.
 
@@ -19,14 +24,18 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel, loop_kernel
+from usvgnc._jit import kernel, standalone_kernel
 from usvgnc.control.dynamic import surge_control, yaw_rate_control
+from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.mission import guidance_step
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
+from usvgnc.navigation.step import navigation_step
 from usvgnc.vehicles.charlie import actuator_step, charlie_rk4_step
 
 __all__ = [
     "COLUMNS",
+    "NAV_EKF",
+    "NAV_IDEAL",
     "SimParams",
     "SimState",
     "closed_loop_step",
@@ -37,10 +46,25 @@ __all__ = [
 COLUMNS = (
     "t", "x", "y", "psi", "u", "v", "r", "U", "chi", "s", "s1", "y1", "beta", "phi",
     "u_ref", "r_ref", "n", "delta",
+    # navigation estimates (equal to the true state with ideal navigation)
+    "x_hat", "y_hat", "psi_hat", "u_hat", "r_hat", "current_n_hat", "current_e_hat",
     # extras, after the contract columns of SPEC 3.2
     "r_cmd", "s_dot", "c_c", "psi_f", "mode", "leg", "direction", "inversions",
+    "s1_hat", "y1_hat", "gps_age_s", "nav_degraded",
 )
-"""Columns of the trajectory record (SPEC 3.2 order first)."""
+"""Columns of the trajectory record (SPEC 3.2 order first).
+
+``s1``, ``y1``, ``beta`` are the TRUE errors with respect to the virtual target P(s);
+``s1_hat``, ``y1_hat`` are the errors guidance computed from the navigation solution
+(equal with ideal navigation). ``phi`` is the guidance's desired approach angle.
+"""
+
+NAV_IDEAL = 0
+NAV_EKF = 1
+DEGRADED_HOLD = 0
+DEGRADED_STOP = 1
+_HOLD_GAIN = 0.2
+"""Heading-hold gain (1/s) of the degraded-navigation safe action."""
 
 # Record indices used by compiled consumers of the record (online metrics).
 C_T = COLUMNS.index("t")
@@ -66,6 +90,11 @@ class SimParams(NamedTuple):
     current_e: float
     dt: float
     guidance_every: int
+    nav: object
+    nav_mode: int
+    gps_timeout_s: float
+    degraded_action: int
+    degraded_u: float
 
 
 class SimState(NamedTuple):
@@ -79,6 +108,9 @@ class SimState(NamedTuple):
     r_ref: float
     err: object
     step: int
+    nav: object
+    degraded: bool
+    psi_hold: float
 
 
 @kernel
@@ -92,13 +124,42 @@ def ideal_navigation(veh, current_n, current_e):
 
 
 @kernel
-def closed_loop_step(sp, path, st):
+def _navigate(sp, noise, st):
+    """Navigation solution for this step and the new navigation state."""
+    if sp.nav_mode == NAV_EKF:
+        return navigation_step(sp.nav, st.nav, st.veh, sp.current_n, sp.current_e, st.veh.n,
+                               st.veh.delta, st.step, noise, sp.dt)
+    return st.nav, ideal_navigation(st.veh, sp.current_n, sp.current_e)
+
+
+@kernel
+def _degraded_references(sp, nav_state, nav, u_ref, r_ref, psi_hold, was_degraded):
+    """Safe action after ``gps_timeout_s`` without an accepted GPS fix (EKF only).
+
+    Hold: slow to ``degraded_u`` and hold the heading of the timeout instant on the compass
+    (``r* = -k wrap(psi_hat - psi_hold)``); stop: propellers off. Returns
+    ``(u_ref, r_ref, degraded, psi_hold)``.
+    """
+    if sp.nav_mode != NAV_EKF or nav_state.ekf.gps_age_s <= sp.gps_timeout_s:
+        return u_ref, r_ref, False, psi_hold
+    if not was_degraded:
+        psi_hold = nav.psi
+    if sp.degraded_action == DEGRADED_STOP:
+        return 0.0, 0.0, True, psi_hold
+    return min(u_ref, sp.degraded_u), -_HOLD_GAIN * wrap_angle(nav.psi - psi_hold), True, \
+        psi_hold
+
+
+@kernel
+def closed_loop_step(sp, path, noise, st):
     """Advance the closed loop by ``sp.dt``.
 
-    Returns ``(new_state, record)`` where ``record`` holds the values of :data:`COLUMNS` at
-    the start of the step (state at t, references and actuators applied over [t, t+dt]).
+    ``noise`` is the run's pre-drawn :class:`~usvgnc.navigation.sensors.SensorNoise` (unused
+    with ideal navigation). Returns ``(new_state, record)`` where ``record`` holds the
+    values of :data:`COLUMNS` at the start of the step (state at t, references and
+    actuators applied over [t, t+dt]).
     """
-    nav = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+    nav_state, nav = _navigate(sp, noise, st)
     gui = st.gui
     u_ref = st.u_ref
     r_ref = st.r_ref
@@ -106,34 +167,54 @@ def closed_loop_step(sp, path, st):
     if st.step % sp.guidance_every == 0:
         gui, u_ref, r_ref, err = guidance_step(sp.gains, sp.speed, sp.mission, st.gui, nav,
                                                path, sp.dt * sp.guidance_every)
+    u_ref, r_ref, degraded, psi_hold = _degraded_references(
+        sp, nav_state, nav, u_ref, r_ref, st.psi_hold, st.degraded)
     veh = st.veh
-    n_cmd, integral_u = surge_control(sp.control, u_ref, veh.u, veh.delta, st.integral_u,
+    n_cmd, integral_u = surge_control(sp.control, u_ref, nav.u, veh.delta, st.integral_u,
                                       sp.dt)
     n_cmd = min(n_cmd, sp.vehicle.n_max)
-    delta_cmd, integral_r, r_cmd = yaw_rate_control(sp.control, r_ref, veh.r, n_cmd,
+    delta_cmd, integral_r, r_cmd = yaw_rate_control(sp.control, r_ref, nav.r, n_cmd,
                                                     st.integral_r, sp.dt)
     veh = actuator_step(sp.vehicle, veh, delta_cmd, n_cmd, sp.dt)
-    U = math.hypot(nav.vx, nav.vy)
-    chi = math.atan2(nav.vy, nav.vx)
+    # true ground velocity (eq. 1) and true errors with respect to the target P
+    c = math.cos(veh.psi)
+    s = math.sin(veh.psi)
+    vx = veh.u * c - veh.v * s + sp.current_n
+    vy = veh.u * s + veh.v * c + sp.current_e
+    cf = math.cos(err.psi_f)
+    sf = math.sin(err.psi_f)
+    dx = veh.x - err.x_p
+    dy = veh.y - err.y_p
+    chi = math.atan2(vy, vx)
+    degraded_flag = 1.0 if degraded else 0.0
     record = (
-        st.step * sp.dt, veh.x, veh.y, veh.psi, veh.u, veh.v, veh.r, U, chi,
-        err.s, err.s1, err.y1, err.beta, err.phi, u_ref, r_ref, veh.n, veh.delta,
+        st.step * sp.dt, veh.x, veh.y, veh.psi, veh.u, veh.v, veh.r, math.hypot(vx, vy), chi,
+        err.s, cf * dx + sf * dy, -sf * dx + cf * dy, wrap_angle(chi - err.psi_f), err.phi,
+        u_ref, r_ref, veh.n, veh.delta,
+        nav.x, nav.y, nav.psi, nav.u, nav.r, nav.current_n, nav.current_e,
         r_cmd, err.s_dot, err.c_c, err.psi_f, float(gui.mode), float(gui.leg),
-        float(gui.direction), float(gui.inversions),
+        float(gui.direction), float(gui.inversions), err.s1, err.y1,
+        _gps_age(sp, nav_state), degraded_flag,
     )
     veh = charlie_rk4_step(sp.vehicle, veh, sp.current_n, sp.current_e, sp.dt)
-    new = SimState(veh, gui, integral_u, integral_r, u_ref, r_ref, err, st.step + 1)
+    new = SimState(veh, gui, integral_u, integral_r, u_ref, r_ref, err, st.step + 1,
+                   nav_state, degraded, psi_hold)
     return new, record
 
 
-@loop_kernel
-def run_closed_loop(sp, path, st, out):
+@kernel
+def _gps_age(sp, nav_state):
+    return nav_state.ekf.gps_age_s if sp.nav_mode == NAV_EKF else 0.0
+
+
+@standalone_kernel
+def run_closed_loop(sp, path, noise, st, out):
     """Run ``out.shape[0]`` steps from ``st``, writing one record per row of ``out``.
 
     Returns the final state.
     """
     for k in range(out.shape[0]):
-        st, rec = closed_loop_step(sp, path, st)
+        st, rec = closed_loop_step(sp, path, noise, st)
         for j in range(len(rec)):
             out[k, j] = rec[j]
     return st
@@ -141,7 +222,7 @@ def run_closed_loop(sp, path, st, out):
 
 def empty_errors() -> GuidanceErrors:
     """Errors record before the first guidance step."""
-    return GuidanceErrors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return GuidanceErrors(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def allocate_record(n_rows: int) -> np.ndarray:

@@ -169,10 +169,39 @@ class ControlSection(_Section):
     yaw_rate_limit_deg_s: float = Field(7.5, gt=0, le=90, description="|r*| limit")
 
 
-class NavigationSection(_Section):
-    """``[navigation]``: ``ideal`` feeds the true state to guidance and control."""
+class GpsOutage(_Section):
+    """``[[navigation.gps_outage]]``: no GPS fix for ``start <= t < end`` (s)."""
 
-    mode: Literal["ideal"] = "ideal"
+    start: float = Field(ge=0)
+    end: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.end > self.start:
+            raise ValueError(f"end ({self.end}) must be > start ({self.start})")
+        return self
+
+
+class NavigationSection(_Section):
+    """``[navigation]``: ``ideal`` feeds the true state to guidance and control; ``ekf``
+    the estimate of the extended Kalman filter from simulated GPS, compass and gyro."""
+
+    mode: Literal["ideal", "ekf"] = "ideal"
+    gps_rate_hz: float = Field(1.0, gt=0, le=100)
+    gps_sigma_m: float = Field(1.0, ge=0, le=100)
+    gps_latency_s: float = Field(0.0, ge=0, le=5)
+    gps_outlier_prob: float = Field(0.0, ge=0, le=1)
+    gps_outlier_m: float = Field(50.0, ge=0)
+    compass_rate_hz: float = Field(10.0, gt=0, le=1000)
+    compass_sigma_deg: float = Field(1.0, ge=0, le=45)
+    compass_bias_deg: float = Field(0.0, ge=-45, le=45)
+    gyro_rate_hz: float = Field(10.0, ge=0, le=1000)
+    gyro_sigma_deg_s: float = Field(0.2, ge=0, le=45)
+    gps_outage: list[GpsOutage] = Field(default_factory=list)
+    gps_timeout_s: float = Field(10.0, gt=0, description="no fix for this long: safe action")
+    degraded_action: Literal["hold", "stop"] = Field(
+        "hold", description="hold: slow down and hold heading; stop: propellers off")
+    degraded_speed: float = Field(0.6, gt=0, description="surge while holding (m/s)")
 
 
 class MissionSection(_Section):

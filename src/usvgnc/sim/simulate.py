@@ -25,9 +25,15 @@ from usvgnc.guidance.mission import (
     initial_guidance_state,
 )
 from usvgnc.guidance.speed import SpeedParams
+from usvgnc.navigation.sensors import SensorParams, draw_sensor_noise
+from usvgnc.navigation.step import initial_nav_state, make_nav_params
 from usvgnc.paths.core import Path
 from usvgnc.sim.kernel import (
     COLUMNS,
+    DEGRADED_HOLD,
+    DEGRADED_STOP,
+    NAV_EKF,
+    NAV_IDEAL,
     SimParams,
     SimState,
     allocate_record,
@@ -42,7 +48,7 @@ from usvgnc.vehicles.charlie import (
     steady_n_for_surge,
 )
 
-__all__ = ["SimResult", "build_sim", "simulate"]
+__all__ = ["SimResult", "build_sim", "n_rows", "navigation_setup", "simulate"]
 
 _END_CODES = {"stop": END_STOP, "circle": END_CIRCLE, "reverse": END_REVERSE, "loop": END_LOOP}
 
@@ -95,8 +101,35 @@ def controller_params(sc: Scenario, vp: CharlieParams) -> ControllerParams:
     )
 
 
+def n_rows(sc: Scenario) -> int:
+    """Rows of a run: ``t = 0, dt, ..., duration``."""
+    return round(sc.simulation.duration / sc.simulation.dt) + 1
+
+
+def navigation_setup(sc: Scenario, vp: CharlieParams):
+    """``(NavParams, SensorNoise)`` of a scenario; the noise is drawn from ``simulation.seed``.
+
+    With ideal navigation the noise arrays are empty (nothing is sensed).
+    """
+    nv = sc.navigation
+    sensors = SensorParams(
+        gps_rate_hz=nv.gps_rate_hz, gps_sigma_m=nv.gps_sigma_m,
+        gps_latency_s=nv.gps_latency_s, gps_outlier_prob=nv.gps_outlier_prob,
+        gps_outlier_m=nv.gps_outlier_m, compass_rate_hz=nv.compass_rate_hz,
+        compass_sigma_rad=math.radians(nv.compass_sigma_deg),
+        compass_bias_rad=math.radians(nv.compass_bias_deg), gyro_rate_hz=nv.gyro_rate_hz,
+        gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s))
+    dt = sc.simulation.dt
+    nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors)
+    steps = n_rows(sc) if nv.mode == "ekf" else 0
+    rng = np.random.default_rng(np.random.SeedSequence(sc.simulation.seed))
+    noise = draw_sensor_noise(nav_params.sensors, steps, dt, rng,
+                              [(o.start, o.end) for o in nv.gps_outage])
+    return nav_params, noise
+
+
 def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scenario>"):
-    """Build ``(SimParams, Path, SimState)`` from a validated scenario."""
+    """Build ``(SimParams, Path, SimState, SensorNoise)`` from a validated scenario."""
     path = build_path(sc.path, base_dir, source)
     vp = vehicle_params(sc)
     g = sc.guidance
@@ -111,12 +144,17 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
         m.steady_band_m, math.radians(m.steady_angle_deg))
     dt = sc.simulation.dt
     every = round(1.0 / (g.rate_hz * dt))
+    nav_params, noise = navigation_setup(sc, vp)
+    nv = sc.navigation
     sp = SimParams(vp, controller_params(sc, vp), gains, speed, mission,
-                   sc.current.north, sc.current.east, dt, every)
-    return sp, path, initial_state(sc, path, vp)
+                   sc.current.north, sc.current.east, dt, every, nav_params,
+                   NAV_EKF if nv.mode == "ekf" else NAV_IDEAL, nv.gps_timeout_s,
+                   DEGRADED_STOP if nv.degraded_action == "stop" else DEGRADED_HOLD,
+                   nv.degraded_speed)
+    return sp, path, initial_state(sc, path, vp, nav_params), noise
 
 
-def initial_state(sc: Scenario, path: Path, vp: CharlieParams) -> SimState:
+def initial_state(sc: Scenario, path: Path, vp: CharlieParams, nav_params) -> SimState:
     """Initial state: scenario values, defaulting to the path start and its tangent.
 
     The virtual target starts at the projection of the initial position on the path.
@@ -129,15 +167,15 @@ def initial_state(sc: Scenario, path: Path, vp: CharlieParams) -> SimState:
     n0 = min(max(steady_n_for_surge(vp, ini.u), vp.n_min), vp.n_max)
     veh = VehicleState(x, y, psi, ini.u, 0.0, 0.0, 0.0, n0)
     gui = initial_guidance_state(path.project(x, y))
-    return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0)
+    nav = initial_nav_state(nav_params, x, y, psi, ini.u)
+    return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0, nav, False, psi)
 
 
 def simulate(sc: Scenario, base_dir: FsPath | None = None,
              source: str = "<scenario>") -> SimResult:
     """Run one scenario; rows at ``t = 0, dt, ..., duration``."""
-    sp, path, st = build_sim(sc, base_dir, source)
-    n_rows = round(sc.simulation.duration / sc.simulation.dt) + 1
-    out = allocate_record(n_rows)
-    run_closed_loop(sp, path.arrays, st, out)
+    sp, path, st, noise = build_sim(sc, base_dir, source)
+    out = allocate_record(n_rows(sc))
+    run_closed_loop(sp, path.arrays, noise, st, out)
     columns = {name: out[:, j].copy() for j, name in enumerate(COLUMNS)}
     return SimResult(columns, path, sc, sp)
