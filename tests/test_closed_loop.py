@@ -162,3 +162,19 @@ def test_line_inversion_mission_inverts_after_each_steady_period():
 def test_line_inversion_needs_a_line():
     with pytest.raises(ValueError, match=r"line_inversion' needs path\.kind = 'line'"):
         run(path={"kind": "bell"}, mission={"kind": "line_inversion"})
+
+
+def test_eta_from_the_current_removes_the_tube_of_eta_one():
+    # Paper Sec. 3.2: with eta = 1 the system only reaches a tube around the path whose
+    # width grows with (eta - 1)(phi' + c_c s'); with the known current (eq. 2) it vanishes.
+    arc = {"kind": "arc", "center": [0.0, 30.0], "radius": 30.0, "start_deg": 270.0,
+           "sweep_deg": 1800.0}
+    rms = {}
+    for use_current in (False, True):
+        r = run(path=arc, initial={"x": 0.0, "y": 0.0, "psi_deg": 0.0},
+                current={"east": 0.3}, guidance={"use_current": use_current},
+                speed={"adaptation": False}, simulation={"duration": 400.0})
+        steady = r.t > 60.0
+        rms[use_current] = np.sqrt(np.mean(r["y1"][steady] ** 2))
+    assert rms[True] < 0.01
+    assert rms[False] > 5 * rms[True]  # measured 0.10 m against 0.0004 m
