@@ -21,6 +21,10 @@ CASES = [
     {"path": {"kind": "arc", "center": [0.0, 30.0], "radius": 30.0, "start_deg": 270.0,
               "sweep_deg": 360.0}, "initial": {"x": 5.0, "y": 25.0, "psi_deg": 0.0},
      "mission": {"end": "loop", "legs": 0}},
+    {"path": LINE, "initial": {"x": 0.0, "y": -20.0, "psi_deg": 90.0},
+     "current": {"east": 0.2}, "mission": {"end": "reverse", "legs": 2},
+     "navigation": {"mode": "ekf", "gps_outlier_prob": 0.05,
+                    "gps_outage": [{"start": 60.0, "end": 90.0}]}},
 ]
 
 
