@@ -124,12 +124,13 @@ def ideal_navigation(veh, current_n, current_e):
 
 
 @kernel
-def _navigate(sp, noise, st):
-    """Navigation solution for this step and the new navigation state."""
+def _navigate(sp, noise, st, truth):
+    """Navigation solution for this step and the new navigation state (``truth``: the
+    true state as a navigation solution, returned as is with ideal navigation)."""
     if sp.nav_mode == NAV_EKF:
         return navigation_step(sp.nav, st.nav, st.veh, sp.current_n, sp.current_e, st.veh.n,
                                st.veh.delta, st.step, noise, sp.dt)
-    return st.nav, ideal_navigation(st.veh, sp.current_n, sp.current_e)
+    return st.nav, truth
 
 
 @kernel
@@ -159,7 +160,8 @@ def closed_loop_step(sp, path, noise, st):
     values of :data:`COLUMNS` at the start of the step (state at t, references and
     actuators applied over [t, t+dt]).
     """
-    nav_state, nav = _navigate(sp, noise, st)
+    truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+    nav_state, nav = _navigate(sp, noise, st, truth)
     gui = st.gui
     u_ref = st.u_ref
     r_ref = st.r_ref
@@ -176,11 +178,9 @@ def closed_loop_step(sp, path, noise, st):
     delta_cmd, integral_r, r_cmd = yaw_rate_control(sp.control, r_ref, nav.r, n_cmd,
                                                     st.integral_r, sp.dt)
     veh = actuator_step(sp.vehicle, veh, delta_cmd, n_cmd, sp.dt)
-    # true ground velocity (eq. 1) and true errors with respect to the target P
-    c = math.cos(veh.psi)
-    s = math.sin(veh.psi)
-    vx = veh.u * c - veh.v * s + sp.current_n
-    vy = veh.u * s + veh.v * c + sp.current_e
+    # true errors with respect to the target P; true ground velocity (eq. 1)
+    vx = truth.vx
+    vy = truth.vy
     cf = math.cos(err.psi_f)
     sf = math.sin(err.psi_f)
     dx = veh.x - err.x_p
