@@ -11,14 +11,14 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
+from usvgnc.cli._common import console, err_console
+from usvgnc.cli._common import fail as _fail
+from usvgnc.cli.campaign import register as _register_campaign
 from usvgnc.errors import USVError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Path-following guidance, control and simulation for USVs.")
-err_console = Console(stderr=True)
-console = Console()
 
 DEFAULT_SCENARIO = {
     "path": {"kind": "bell", "variant": "paper"},
@@ -35,11 +35,6 @@ alternately in opposite directions with speed adaptation (paper Sec. 5, Fig. 9).
 @app.callback()
 def _root() -> None:
     """Path-following guidance, control and simulation for USVs (Bibuli et al., JFR 2009)."""
-
-
-def _fail(message: str) -> None:
-    err_console.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
 
 
 @app.command()
@@ -89,6 +84,9 @@ def bench(
     for key, value in result.items():
         console.print(f"  {key:<32} {value:,.3f}" if isinstance(value, float)
                       else f"  {key:<32} {value}")
+
+
+_register_campaign(app)
 
 
 def main() -> None:
