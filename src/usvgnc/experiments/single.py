@@ -21,7 +21,7 @@ from usvgnc.sim.scenario import Scenario
 from usvgnc.sim.simulate import SimResult, simulate
 from usvgnc.viz.runplot import plot_run
 
-__all__ = ["render_outputs", "run_to_dir", "trajectory_csv"]
+__all__ = ["render_outputs", "run_to_dir", "trajectory_csv", "write_files"]
 
 
 def trajectory_csv(result: SimResult) -> str:
@@ -47,12 +47,15 @@ def render_outputs(result: SimResult, title: str = "") -> dict[str, bytes]:
 
 
 def write_files(out_dir: FsPath, files: dict[str, bytes]) -> None:
-    """Write files into ``out_dir`` (created), each atomically."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for name, data in files.items():
-        tmp = out_dir / f".{name}.tmp"
+    """Write ``files`` (paths relative to ``out_dir`` -> bytes), each atomically: to a
+    temporary name in its final directory (created), then renamed."""
+    root = FsPath(out_dir)
+    for rel, data in files.items():
+        dest = root / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dest.with_name(f".{dest.name}.tmp")
         tmp.write_bytes(data)
-        os.replace(tmp, out_dir / name)
+        os.replace(tmp, dest)
 
 
 def run_to_dir(scenario: Scenario, out_dir: FsPath, base_dir: FsPath | None = None,

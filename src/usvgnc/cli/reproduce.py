@@ -1,0 +1,85 @@
+"""``usvgnc reproduce --out DIR [--quick] [--navigation ideal|ekf]`` (SPEC 2.10, 3.1).
+
+Registered on the main app by :func:`register`. Runs the paper's Section 5 campaign in
+simulation and writes ``DIR/report.md``, ``DIR/tables/*.csv`` and ``DIR/figures/*.png``
+(:mod:`usvgnc.experiments.reproduce`). Exit 0 on success; 2 on bad input, with one line.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from usvgnc.cli._common import console, err_console
+from usvgnc.cli._common import fail as _fail
+from usvgnc.errors import USVError
+
+__all__ = ["DEFAULT_NAVIGATION", "register", "reproduce"]
+
+DEFAULT_NAVIGATION = "ekf"
+"""Navigation of ``usvgnc reproduce`` when ``--navigation`` is not given: the EKF, as on
+the real boat (paper Sec. 5); ``ideal`` gives the noise-free runs."""
+
+
+def reproduce(
+    out: Annotated[Path | None, typer.Option(
+        "--out", "-o", help="Output directory (required).")] = None,
+    quick: Annotated[bool, typer.Option(
+        help="Fewer manoeuvres and runs (every table is still written).")] = False,
+    navigation: Annotated[str, typer.Option(
+        help="What guidance sees: ideal (true state) or ekf (estimates).")]
+    = DEFAULT_NAVIGATION,
+    seed: Annotated[int, typer.Option(help="Base seed of the runs.", min=0)] = 1,
+    calibrated: Annotated[bool, typer.Option(
+        help="Use the parameter set fitted to Tables I-III (usvgnc/data/"
+             "charlie_calibrated.toml, docs/calibration.md) instead of the defaults.")]
+    = False,
+) -> None:
+    """Reproduce the paper's Section 5 in simulation: report.md, tables/ and figures/."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from usvgnc.experiments.reproduce import NAVIGATION_MODES
+    from usvgnc.experiments.reproduce import reproduce as run
+
+    if out is None:
+        _fail("--out: missing required option (the output directory)")
+    if navigation not in NAVIGATION_MODES:
+        _fail(f"--navigation: must be one of {', '.join(NAVIGATION_MODES)} "
+              f"(got {navigation!r})")
+    if out.exists() and not out.is_dir():
+        _fail(f"--out: {out} exists and is not a directory")
+    bar = Progress(TextColumn("{task.description:<24}"), BarColumn(),
+                   TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                   console=err_console)
+    job = bar.add_task("starting", total=5)
+
+    def progress(stage: str, done: int, total: int) -> None:
+        bar.update(job, description=stage, completed=done, total=total)
+
+    overrides = None
+    if calibrated:
+        from usvgnc.experiments.calibrate import load_calibrated
+
+        try:
+            overrides = load_calibrated()
+        except (OSError, KeyError, ValueError) as exc:
+            _fail(f"--calibrated: cannot read usvgnc/data/charlie_calibrated.toml ({exc})")
+    start = time.perf_counter()
+    try:
+        with bar:
+            run(out, quick=quick, navigation=navigation, seed=seed, overrides=overrides,
+                progress=progress)
+    except USVError as exc:
+        _fail(str(exc))
+    except OSError as exc:
+        _fail(f"{out}: cannot write ({exc})")
+    console.print(f"Wrote {out}/report.md, {out}/tables/ and {out}/figures/ "
+                  f"in {time.perf_counter() - start:.1f} s", soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``reproduce`` command to ``app``."""
+    app.command("reproduce")(reproduce)

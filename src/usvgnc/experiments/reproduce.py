@@ -1,0 +1,801 @@
+"""The paper's Section 5 campaign in simulation (``usvgnc reproduce``, SPEC 2.10, 3.1).
+
+:func:`run_reproduction` simulates the straight-line trials with direction inversion
+(Tables I-III), the bell-shaped generic path driven alternately in opposite directions
+(Tables IV-V) and its sharper twin (Figs. 10-12), all with the compiled batch simulator
+(:mod:`usvgnc.experiments.trials`). :func:`render_files` turns the result into
+
+- ``report.md``: every table in the paper's layout, our value next to the paper's where
+  the paper gives one, and a discussion of the differences computed from the numbers;
+- ``tables/table1_line_no_adaptation.csv``, ``table2_line_with_adaptation.csv``,
+  ``table3_uturn_means.csv`` (the columns of the paper's reference tables),
+  ``table4_path_following.csv``, ``table5_steady_state_means.csv``, and
+  ``sharp_path.csv``, ``generic_path_runs.csv`` (extra detail);
+- ``figures/fig07_approach_uturn.png`` ... ``fig12_time_series_adaptation.png``.
+
+:func:`reproduce` runs, renders and writes: everything is computed in memory first and
+each file is then written under a temporary name and renamed, so a failure never leaves
+half a result. The paper's tables are read from the copies shipped in the package
+(``usvgnc/data/reference``), never from the source tree.
+
+Table conventions (the paper's; Sec. 5):
+
+- Table I rows: at 60 deg the initial approach (test 1, U-turn values not computed) and
+  five U-turns; six U-turns at 30 and 90 deg. Table II: seven U-turns at 60 and 30 deg,
+  six at 90 deg. Rows carry the paper's test numbers ``n``, so that our row ``n`` sits
+  next to the paper's.
+- Table III: means over the U-turns of each group; the overshoot mean at 60 deg, as the
+  paper ("the analysis is limited to the case of psi_a = 60 deg").
+- Overshoot is left empty where the steady state is a limit cycle (the paper's 90 deg
+  with adaptation), see :func:`usvgnc.experiments.trials.oscillates`.
+- Table IV: ``A_ss`` per generic-path run, steady states pooled over the legs of the run
+  (:func:`usvgnc.experiments.trials.leg_metrics`).
+- Table V: the mean ``A_ss`` of the straight-line manoeuvres at 30 and 60 deg (the paper
+  leaves 90 deg out of the steady-state analysis) and of the generic-path runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from usvgnc.experiments.single import write_files
+from usvgnc.experiments.trials import (
+    LINE_POINTS,
+    PAPER_LINE_GROUPS,
+    BellRun,
+    LineGroup,
+    LineTrial,
+    run_bell_trials,
+    run_line_trials,
+)
+
+__all__ = [
+    "NAVIGATION_MODES",
+    "REFERENCE_FILES",
+    "TABLE_COLUMNS",
+    "Reproduction",
+    "build_tables",
+    "load_reference",
+    "render_files",
+    "render_report",
+    "reproduce",
+    "run_reproduction",
+    "table_csv",
+    "yaw_rate_lag",
+]
+
+NAVIGATION_MODES = ("ideal", "ekf")
+
+REFERENCE_FILES = (
+    "table1_line_no_adaptation.csv",
+    "table2_line_with_adaptation.csv",
+    "table3_uturn_means.csv",
+)
+"""The paper's Tables I-III, shipped in ``usvgnc/data/reference``."""
+
+_LINE_COLUMNS = ("n", "psi_a_deg", "L_par_m", "L_perp_m", "A_uturn_m2", "overshoot_m",
+                 "A_ss_m")
+_LINE_METRICS = _LINE_COLUMNS[2:]
+
+TABLE_COLUMNS = {
+    "table1_line_no_adaptation.csv": _LINE_COLUMNS,
+    "table2_line_with_adaptation.csv": _LINE_COLUMNS,
+    "table3_uturn_means.csv": ("metric", "psi_a_deg", "no_adaptation", "with_adaptation"),
+    "table4_path_following.csv": ("n", "no_adaptation_A_ss_m", "with_adaptation_A_ss_m"),
+    "table5_steady_state_means.csv": ("case", "no_adaptation", "with_adaptation"),
+    "sharp_path.csv": ("metric", "no_adaptation", "with_adaptation"),
+    "generic_path_runs.csv": ("variant", "adaptation", "n", "A_ss_m", "max_abs_y1_m",
+                              "max_abs_y1_curves_m", "max_abs_y1_straight_m", "rms_y1_m",
+                              "uturn_diameter_m", "overshoot_m", "min_surge_m_s",
+                              "path_length_m"),
+}
+"""Columns of every CSV written to ``DIR/tables``, in order."""
+
+_TABLE3_METRIC_KEY = {"L_par_m": "L_par_m", "L_perp_m": "L_perp_m",
+                      "A_uturn_m2": "A_uturn_m2", "overshoot_mean_m": "overshoot_m"}
+
+_SHARP_METRICS = (
+    ("max_abs_y1_curves_m", "max \\|y1\\| in the curves (m)"),
+    ("max_abs_y1_straight_m", "max \\|y1\\| on the straight lead-in, steady state (m)"),
+    ("overshoot_m", "overshoot retracking after the end-of-path U-turn (m)"),
+    ("uturn_diameter_m", "approximate U-turn diameter: max \\|y1\\| during it (m)"),
+    ("A_ss_m", "steady-state A_ss (m)"),
+    ("min_surge_m_s", "minimum surge (m/s)"),
+)
+
+Progress = Callable[[str, int, int], None]
+"""``progress(stage, done, total)``: called as the campaign advances."""
+
+_STAGES = ("straight-line trials", "generic path", "sharp path", "tables and report",
+           "figures")
+
+
+# ----------------------------------------------------------------------------- reference
+
+
+def load_reference(name: str) -> list[dict[str, str]]:
+    """Rows of one of the paper's tables shipped with the package (values as strings;
+    an empty string is "not measured")."""
+    if name not in REFERENCE_FILES:
+        raise ValueError(f"unknown reference table {name!r}; one of {REFERENCE_FILES}")
+    text = resources.files("usvgnc").joinpath("data", "reference", name).read_text(
+        encoding="utf-8")
+    return list(csv.DictReader(io.StringIO(text)))
+
+
+def _num(text: str) -> float:
+    text = (text or "").strip().replace(",", ".")
+    return float(text) if text else math.nan
+
+
+# ----------------------------------------------------------------------------- campaign
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """Everything :func:`run_reproduction` simulated, and the tables built from it.
+
+    Attributes
+    ----------
+    quick : bool
+    navigation : {"ideal", "ekf"}
+    line : list of LineTrial
+        The straight-line groups, in the order of Tables I and II.
+    bell : list of BellRun
+        Generic-path runs on the paper's bell path, without adaptation first.
+    sharp : list of BellRun
+        The sharp bell path, without and with adaptation.
+    tables : dict
+        File name -> list of row dicts (floats, NaN = not measured; see
+        :data:`TABLE_COLUMNS`).
+    reference : dict
+        The paper's Tables I-III (:func:`load_reference`).
+    overrides : dict
+        Dotted scenario keys applied to every run (empty: the defaults).
+    """
+
+    quick: bool
+    navigation: str
+    line: list[LineTrial] = field(repr=False)
+    bell: list[BellRun] = field(repr=False)
+    sharp: list[BellRun] = field(repr=False)
+    tables: dict[str, list[dict]] = field(repr=False)
+    reference: dict[str, list[dict]] = field(repr=False)
+    overrides: dict[str, object] = field(default_factory=dict)
+
+
+def _line_groups(quick: bool) -> tuple[LineGroup, ...]:
+    if not quick:
+        return PAPER_LINE_GROUPS
+    # Two rows per group: at 60 deg without adaptation the approach and one U-turn.
+    return tuple(LineGroup(g.psi_a_deg, g.adaptation, 1 if g.report_approach else 2,
+                           g.report_approach) for g in PAPER_LINE_GROUPS)
+
+
+def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: int = 1,
+                     overrides: Mapping[str, object] | None = None,
+                     progress: Progress | None = None,
+                     threads: int | None = None) -> Reproduction:
+    """Simulate the Section 5 campaign and build its tables.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer manoeuvres (two rows per straight-line group) and one generic-path run per
+        setting instead of three; every table is still produced.
+    navigation : {"ideal", "ekf"}
+        What guidance and control see (``[navigation] mode`` of every scenario). The
+        metrics are always computed from the TRUE trajectory.
+    seed : int
+        Base seed (straight-line group ``g`` uses ``seed + g``, the generic-path runs
+        ``seed + 100 + k``).
+    overrides : mapping, optional
+        Dotted scenario keys applied to every run (e.g. a calibrated parameter set).
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+    threads : int, optional
+        Thread pool of the batch simulator (default: all cores).
+    """
+    if navigation not in NAVIGATION_MODES:
+        raise ValueError(f"navigation must be one of {NAVIGATION_MODES}, got {navigation!r}")
+    total = len(_STAGES)
+
+    def step(k: int) -> None:
+        if progress is not None:
+            progress(_STAGES[min(k, total - 1)], k, total)
+
+    step(0)
+    line = run_line_trials(_line_groups(quick), navigation=navigation, seed=seed,
+                           overrides=overrides, threads=threads)
+    step(1)
+    n_runs = 1 if quick else 3
+    specs = [("paper", a, i) for a in (False, True) for i in range(1, n_runs + 1)]
+    bell = run_bell_trials(specs, navigation=navigation, seed=seed + 100,
+                           overrides=overrides, threads=threads)
+    step(2)
+    sharp = run_bell_trials([("sharp", False, 1), ("sharp", True, 1)],
+                            navigation=navigation, seed=seed + 200, overrides=overrides,
+                            threads=threads)
+    step(3)
+    reference = {name: load_reference(name) for name in REFERENCE_FILES}
+    tables = build_tables(line, bell, sharp, reference)
+    return Reproduction(quick, navigation, line, bell, sharp, tables, reference,
+                        dict(overrides or {}))
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def _paper_numbers(reference: Sequence[Mapping[str, str]], psi_a_deg: float) -> list[int]:
+    return [int(r["n"]) for r in reference if _num(r["psi_a_deg"]) == psi_a_deg]
+
+
+def _line_table(trials: Sequence[LineTrial], reference) -> list[dict]:
+    rows = []
+    last_n = 0
+    for tr in trials:
+        numbers = _paper_numbers(reference, tr.group.psi_a_deg)
+        for k, m in enumerate(tr.rows):
+            n = numbers[k] if k < len(numbers) else last_n + 1
+            last_n = max(last_n, n)
+            row = {"n": n, "psi_a_deg": tr.group.psi_a_deg}
+            row.update({key: float(m[key]) for key in _LINE_METRICS})
+            if not m["uturn"]:
+                for key in ("L_par_m", "L_perp_m", "A_uturn_m2"):
+                    row[key] = math.nan
+            rows.append(row)
+    return rows
+
+
+def _mean(values) -> float:
+    a = np.asarray([v for v in values if math.isfinite(v)], dtype=float)
+    return float(np.mean(a)) if a.size else math.nan
+
+
+def _uturn_mean(trials: Sequence[LineTrial], psi_a: float, adaptation: bool, key: str) -> float:
+    for tr in trials:
+        if tr.group.psi_a_deg == psi_a and tr.group.adaptation == adaptation:
+            return _mean(m[key] for m in tr.rows if m["uturn"])
+    return math.nan
+
+
+def build_tables(line: Sequence[LineTrial], bell: Sequence[BellRun],
+                 sharp: Sequence[BellRun], reference: Mapping[str, list]) -> dict:
+    """All the tables of the campaign (file name -> rows), see the module docstring."""
+    no = [tr for tr in line if not tr.group.adaptation]
+    yes = [tr for tr in line if tr.group.adaptation]
+    tables: dict[str, list[dict]] = {
+        "table1_line_no_adaptation.csv": _line_table(no, reference[REFERENCE_FILES[0]]),
+        "table2_line_with_adaptation.csv": _line_table(yes, reference[REFERENCE_FILES[1]]),
+    }
+    t3 = []
+    for ref in reference[REFERENCE_FILES[2]]:
+        psi = _num(ref["psi_a_deg"])
+        key = _TABLE3_METRIC_KEY[ref["metric"]]
+        t3.append({"metric": ref["metric"], "psi_a_deg": psi,
+                   "no_adaptation": _uturn_mean(line, psi, False, key),
+                   "with_adaptation": _uturn_mean(line, psi, True, key)})
+    tables["table3_uturn_means.csv"] = t3
+
+    runs = {a: [r for r in bell if r.adaptation == a] for a in (False, True)}
+    n_rows = max(len(runs[False]), len(runs[True]))
+    tables["table4_path_following.csv"] = [
+        {"n": k + 1,
+         "no_adaptation_A_ss_m": (runs[False][k].metrics["A_ss_m"]
+                                  if k < len(runs[False]) else math.nan),
+         "with_adaptation_A_ss_m": (runs[True][k].metrics["A_ss_m"]
+                                    if k < len(runs[True]) else math.nan)}
+        for k in range(n_rows)]
+
+    def line_ss(adaptation: bool) -> float:
+        return _mean(m["A_ss_m"] for tr in line if tr.group.adaptation == adaptation
+                     and tr.group.psi_a_deg in (30.0, 60.0) for m in tr.rows)
+
+    tables["table5_steady_state_means.csv"] = [
+        {"case": "straight_line", "no_adaptation": line_ss(False),
+         "with_adaptation": line_ss(True)},
+        {"case": "generic_path",
+         "no_adaptation": _mean(r.metrics["A_ss_m"] for r in runs[False]),
+         "with_adaptation": _mean(r.metrics["A_ss_m"] for r in runs[True])},
+    ]
+    by = {r.adaptation: r for r in sharp}
+    tables["sharp_path.csv"] = [
+        {"metric": key,
+         "no_adaptation": by[False].metrics[key] if False in by else math.nan,
+         "with_adaptation": by[True].metrics[key] if True in by else math.nan}
+        for key, _ in _SHARP_METRICS]
+    tables["generic_path_runs.csv"] = [
+        {"variant": r.variant, "adaptation": "yes" if r.adaptation else "no", "n": r.index,
+         **{k: r.metrics[k] for k in TABLE_COLUMNS["generic_path_runs.csv"][3:]}}
+        for r in (*bell, *sharp)]
+    return tables
+
+
+def _cell(value, column: str, digits: int = 3) -> str:
+    if isinstance(value, str):
+        return value
+    if column == "n":
+        return str(int(value))
+    v = float(value)
+    if not math.isfinite(v):
+        return ""
+    if column == "psi_a_deg":
+        return f"{v:.0f}"
+    return f"{v:.{digits}f}"
+
+
+def table_csv(name: str, rows: Sequence[Mapping]) -> str:
+    """CSV text of a table, columns :data:`TABLE_COLUMNS`; empty cell = not measured.
+
+    Numbers have three decimals (the paper prints two; the third keeps the centimetre-
+    level steady-state areas of noise-free runs); ``psi_a_deg`` is written like the
+    paper's own files (``60.00`` in Tables I-II, ``60`` in Table III).
+    """
+    cols = TABLE_COLUMNS[name]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for row in rows:
+        cells = []
+        for c in cols:
+            cell = _cell(row[c], c)
+            if c == "psi_a_deg" and cell and name.startswith(("table1", "table2")):
+                cell = f"{float(row[c]):.2f}"
+            cells.append(cell)
+        w.writerow(cells)
+    return buf.getvalue()
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def _f(v: float, digits: int = 2) -> str:
+    return "–" if not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _pair(ours: float, paper: float, digits: int = 2) -> str:
+    return f"{_f(ours, digits)} ({_f(paper, 2)})"
+
+
+def _md_line_table(rows: Sequence[Mapping], reference: Sequence[Mapping[str, str]]) -> str:
+    ref = {int(r["n"]): r for r in reference}
+    head = ("| n | psi_a (deg) | L_par (m) | L_perp (m) | A_U-turn (m²) | overshoot (m) | "
+            "A_ss (m) |\n|---|---|---|---|---|---|---|\n")
+    lines = []
+    for row in rows:
+        paper = ref.get(int(row["n"]))
+        cells = [str(int(row["n"])), f"{row['psi_a_deg']:.0f}"]
+        for key in _LINE_METRICS:
+            cells.append(_pair(row[key], _num(paper[key]) if paper else math.nan,
+                               3 if key == "A_ss_m" else 2))
+        lines.append("| " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"
+
+
+def _ref_table3(reference) -> dict[tuple[str, float], tuple[float, float]]:
+    return {(r["metric"], _num(r["psi_a_deg"])): (_num(r["no_adaptation"]),
+                                                  _num(r["with_adaptation"]))
+            for r in reference}
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if math.isfinite(a) and math.isfinite(b) and b != 0.0 else math.nan
+
+
+def _pct(ours: float, paper: float) -> str:
+    r = _ratio(ours, paper)
+    return "–" if not math.isfinite(r) else f"{100.0 * (r - 1.0):+.0f} %"
+
+
+def _spread(trials: Sequence[LineTrial], key: str) -> float:
+    """Mean over groups of the std of ``key`` across the group's U-turns."""
+    stds = []
+    for tr in trials:
+        v = np.asarray([m[key] for m in tr.rows if m["uturn"] and math.isfinite(m[key])])
+        if v.size > 1:
+            stds.append(float(np.std(v)))
+    return float(np.mean(stds)) if stds else math.nan
+
+
+def _paper_spread(reference: Sequence[Mapping[str, str]], key: str) -> float:
+    groups: dict[float, list[float]] = {}
+    for r in reference:
+        v = _num(r[key])
+        if math.isfinite(v) and math.isfinite(_num(r["L_par_m"])):  # U-turns only
+            groups.setdefault(_num(r["psi_a_deg"]), []).append(v)
+    stds = [float(np.std(v)) for v in groups.values() if len(v) > 1]
+    return float(np.mean(stds)) if stds else math.nan
+
+
+def yaw_rate_lag(columns: Mapping[str, np.ndarray], max_lag_s: float = 10.0) -> float:
+    """Lag (s) of the yaw rate behind its (limited) reference: the shift that maximises
+    their cross-correlation, over the part of the run spent following the path."""
+    ref = np.asarray(columns.get("r_cmd", columns["r_ref"]), dtype=float)
+    r = np.asarray(columns["r"], dtype=float)
+    t = np.asarray(columns["t"], dtype=float)
+    if t.size < 3:
+        return math.nan
+    dt = float(t[1] - t[0])
+    ref = ref - ref.mean()
+    r = r - r.mean()
+    best, best_k = -math.inf, 0
+    for k in range(int(max_lag_s / dt) + 1):
+        c = float(np.dot(ref[:ref.size - k], r[k:]))
+        if c > best:
+            best, best_k = c, k
+    return best_k * dt
+
+
+def _ninety(t3, p3) -> str:
+    par = t3.get(("L_par_m", 90.0), (math.nan,))[0]
+    perp = t3.get(("L_perp_m", 90.0), (math.nan,))[0]
+    par_p = p3.get(("L_par_m", 90.0), (math.nan,))[0]
+    perp_p = p3.get(("L_perp_m", 90.0), (math.nan,))[0]
+    if not (math.isfinite(par) and math.isfinite(perp)):
+        return ""
+    same = (par > perp) == (par_p > perp_p)
+    return (f" At 90 deg without adaptation L_par is {_f(par)} m and L_perp {_f(perp)} m "
+            f"(paper {_f(par_p)} and {_f(perp_p)} m)"
+            + (": in both, the vehicle swings across the line before looping back "
+               "(Fig. 8), so the U-turn is longer than it is wide." if same else "."))
+
+
+def _discussion(rep: Reproduction) -> str:
+    t3 = {(r["metric"], r["psi_a_deg"]): (r["no_adaptation"], r["with_adaptation"])
+          for r in rep.tables["table3_uturn_means.csv"]}
+    p3 = _ref_table3(rep.reference[REFERENCE_FILES[2]])
+    nan2 = (math.nan, math.nan)
+    out = []
+    # 1. U-turn size and the effect of adaptation.
+    lines = []
+    for metric, label in (("L_par_m", "L_par"), ("L_perp_m", "L_perp"),
+                          ("A_uturn_m2", "A_U-turn")):
+        for psi in (60.0, 30.0, 90.0):
+            ours = t3.get((metric, psi), nan2)
+            paper = p3.get((metric, psi), nan2)
+            lines.append(
+                f"| {label} | {psi:.0f} | {_f(ours[0])} vs {_f(paper[0])} "
+                f"({_pct(ours[0], paper[0])}) | {_f(ours[1])} vs {_f(paper[1])} "
+                f"({_pct(ours[1], paper[1])}) | {_f(_ratio(ours[1], ours[0]))} vs "
+                f"{_f(_ratio(paper[1], paper[0]))} |")
+    out.append(
+        "**U-turn manoeuvring space (Table III).** Our means vs the paper's, the relative "
+        "difference, and the with/without-adaptation ratio (the paper's headline: \"a "
+        "reduction of the linear dimensions by a factor of about 2\"):\n\n"
+        "| metric | psi_a (deg) | no adaptation | with adaptation | ratio with/without |\n"
+        "|---|---|---|---|---|\n" + "\n".join(lines))
+    f_ours = 1.0 / _mean(_ratio(t3.get(("L_perp_m", p), nan2)[1],
+                                t3.get(("L_perp_m", p), nan2)[0]) for p in (60.0, 30.0))
+    f_paper = 1.0 / _mean(_ratio(p3.get(("L_perp_m", p), nan2)[1],
+                                 p3.get(("L_perp_m", p), nan2)[0]) for p in (60.0, 30.0))
+    out.append(
+        f"At 60 and 30 deg speed adaptation shrinks L_perp by a factor {_f(f_ours)} in "
+        f"simulation and {_f(f_paper)} at sea. The simulated U-turn is made at the "
+        "controller's yaw-rate limit, so its size scales with the speed in the turn: at "
+        "most by 1/0.6 = 1.67 with U_min = 0.6 m/s, and less while the surge is still "
+        "dropping. A factor near 2 means the real boat turned more tightly at low speed "
+        "than speed scaling explains: speed lost in the turn to drag the practical model "
+        "of eq. 5 lacks (a surge estimate from the model-based \"virtual velocity "
+        "sensor\" would not see it), or a yaw-rate limit that is not the same at every "
+        "speed.")
+    # 2. Dependence on psi_a.
+    lp = {p: t3.get(("L_perp_m", p), nan2)[0] for p in (30.0, 60.0)}
+    lp_p = {p: p3.get(("L_perp_m", p), nan2)[0] for p in (30.0, 60.0)}
+    ar = {p: t3.get(("A_uturn_m2", p), nan2)[0] for p in (30.0, 60.0)}
+    ar_p = {p: p3.get(("A_uturn_m2", p), nan2)[0] for p in (30.0, 60.0)}
+    change = _ratio(lp[30.0], lp[60.0])
+    how = ("hardly changes" if math.isfinite(change) and abs(change - 1.0) < 0.05 else
+           f"changes by {_pct(lp[30.0], lp[60.0])}")
+    out.append(
+        f"Without adaptation the paper's L_perp grows as the approach angle shrinks "
+        f"({_f(lp_p[60.0])} m at 60 deg, {_f(lp_p[30.0])} m at 30 deg, "
+        f"{_pct(lp_p[30.0], lp_p[60.0])}); ours {how} ({_f(lp[60.0])} and "
+        f"{_f(lp[30.0])} m): most of the simulated turn is flown at the yaw-rate limit "
+        "whatever psi_a, which shapes only the end of the turn and the return to the "
+        f"line. A_U-turn, which includes that return, does grow ({_f(ar[60.0], 0)} -> "
+        f"{_f(ar[30.0], 0)} m² from 60 to 30 deg; paper {_f(ar_p[60.0], 0)} -> "
+        f"{_f(ar_p[30.0], 0)} m²)." + _ninety(t3, p3))
+    # 3. Spread.
+    s_ours = _spread(rep.line, "L_perp_m")
+    s_paper = _mean([_paper_spread(rep.reference[REFERENCE_FILES[0]], "L_perp_m"),
+                     _paper_spread(rep.reference[REFERENCE_FILES[1]], "L_perp_m")])
+    noise = ("the runs are noise-free (ideal navigation, no wind, waves or current), so "
+             "U-turns started from the same steady state are identical"
+             if rep.navigation == "ideal" else
+             "the only randomness in simulation is the sensor noise fed through the EKF "
+             "(no wind, waves or current)")
+    out.append(
+        f"**Repeatability.** The standard deviation of L_perp over the U-turns of a "
+        f"group is {_f(s_ours)} m in simulation and {_f(s_paper)} m at sea: {noise}. "
+        "The trials were made in a harbour channel \"usually beaten by a 20-30-kn "
+        "wind\" (calm on the trial days), navigating on GPS and compass through Kalman "
+        "filters.")
+    # 4. Overshoot, yaw lag and steady state.
+    os_ = t3.get(("overshoot_mean_m", 60.0), nan2)
+    os_p = p3.get(("overshoot_mean_m", 60.0), nan2)
+    t5 = {r["case"]: r for r in rep.tables["table5_steady_state_means.csv"]}
+    lag = yaw_rate_lag(rep.sharp[0].columns) if rep.sharp else math.nan
+    ss_paper = [_num(r["A_ss_m"]) for name in REFERENCE_FILES[:2]
+                for r in rep.reference[name] if _num(r["psi_a_deg"]) in (30.0, 60.0)]
+    out.append(
+        f"**Transient and steady state.** Mean overshoot at 60 deg: {_f(os_[0])} m "
+        f"without and {_f(os_[1])} m with adaptation (paper {_f(os_p[0])} and "
+        f"{_f(os_p[1])} m). The approach angle of eq. 7 vanishes as tanh(k_phi y1), so "
+        "without lag the vehicle slides onto the line; an overshoot comes from the yaw "
+        "rate lagging its reference, and the simulated yaw rate lags its (limited) "
+        f"reference by about {_f(lag, 1)} s (cross-correlation on the sharp-path run). "
+        "Straight-line steady-state E{A_ss} (Table V): "
+        f"{_f(t5['straight_line']['no_adaptation'], 3)} m without and "
+        f"{_f(t5['straight_line']['with_adaptation'], 3)} m with adaptation, against "
+        f"{_f(min(ss_paper))}-{_f(max(ss_paper))} m per manoeuvre at sea (30 and 60 deg), "
+        "where position noise, wind and the boat's own yaw motion keep it moving about "
+        "the line."
+        + (" Under the EKF the band of the settling rule, max{k std(y1), e_min} with "
+           "k = 3, widens with the noise, so an overshoot smaller than about three "
+           "standard deviations of the steady-state y1 counts as steady state (S = T, "
+           "overshoot 0)." if rep.navigation == "ekf" else ""))
+    osc90 = [m for tr in rep.line if tr.group.adaptation and tr.group.psi_a_deg == 90.0
+             for m in tr.rows if m["uturn"]]
+    n_osc = sum(bool(m["oscillating"]) for m in osc90)
+    a90 = _mean(m["A_ss_m"] for m in osc90)
+    a90_p = _mean(_num(r["A_ss_m"]) for r in rep.reference[REFERENCE_FILES[1]]
+                  if _num(r["psi_a_deg"]) == 90.0)
+    if osc90:
+        if n_osc:
+            out.append(
+                f"At 90 deg with adaptation {n_osc} of the {len(osc90)} simulated "
+                "manoeuvres end in a limit cycle about the line, as the paper reports; "
+                "their overshoot is left empty, as in Table II (mean A_ss "
+                f"{_f(a90)} m, paper {_f(a90_p)} m).")
+        else:
+            out.append(
+                "At 90 deg with adaptation the paper reports a limit cycle about the line "
+                f"(overshoot not measured, mean A_ss {_f(a90_p)} m); the simulated "
+                f"vehicle settles (mean A_ss {_f(a90)} m), so its overshoot is reported: "
+                "a limit cycle needs more lag in the yaw loop than the simulated one has.")
+    # 5. Generic path.
+    ss = {a: [r.metrics for r in rep.bell if r.adaptation == a] for a in (False, True)}
+
+    def mean_of(adapt: bool, key: str) -> float:
+        return _mean(m[key] for m in ss[adapt])
+
+    sh = {r.adaptation: r.metrics for r in rep.sharp}
+
+    def sharp(adapt: bool, key: str) -> float:
+        return sh.get(adapt, {}).get(key, math.nan)
+
+    curve_no, straight_no = (mean_of(False, "max_abs_y1_curves_m"),
+                             mean_of(False, "max_abs_y1_straight_m"))
+    if math.isfinite(curve_no) and math.isfinite(straight_no) and \
+            curve_no > 1.5 * straight_no:
+        cause = ("the curves add to the deviation: the yaw rate lags its reference "
+                 "(see above)")
+    else:
+        cause = ("the deviation in the curves is no larger than on the straight lead-in, "
+                 "i.e. set by " + ("navigation error" if rep.navigation == "ekf" else
+                                   "the residual transient")
+                 + ", not by the curvature")
+    out.append(
+        "**Generic path (Tables IV-V, Figs. 9-12).** The paper's values are held out of "
+        "our copy, so ours stand alone. Max |y1| on the bell path (mean of the runs), in "
+        f"the curves: {_f(curve_no)} m without and "
+        f"{_f(mean_of(True, 'max_abs_y1_curves_m'))} m with adaptation; on the straight "
+        f"lead-in {_f(straight_no)} and {_f(mean_of(True, 'max_abs_y1_straight_m'))} m. On "
+        f"the sharp path, in the curves: {_f(sharp(False, 'max_abs_y1_curves_m'))} and "
+        f"{_f(sharp(True, 'max_abs_y1_curves_m'))} m. The paper sees a \"dramatic "
+        "reduction\" of the maximum range with adaptation and explains the deviations "
+        "in the curves by the delay in copying the reference yaw rate (and unmodelled "
+        "sway). The curves need only 2.6-3.6 deg/s at 1 m/s (curvature 0.045-0.063 1/m), "
+        "inside the yaw-rate limit, and eq. 8 feeds the curvature forward; in our runs "
+        f"{cause}. After the end-of-path U-turn of the sharp path the overshoot is "
+        f"{_f(sharp(False, 'overshoot_m'))} m without and "
+        f"{_f(sharp(True, 'overshoot_m'))} m with adaptation, and the U-turn diameter "
+        f"{_f(sharp(False, 'uturn_diameter_m'))} m and "
+        f"{_f(sharp(True, 'uturn_diameter_m'))} m.")
+    out.append(
+        "**Why the numbers differ, in short.** The Charlie coefficients of eqs. 5-6 are "
+        "not published in the paper; ours are a plausible set (docs/charlie-model.md), "
+        "not the identified one"
+        + (", with the overrides listed above" if rep.overrides else
+           ", and the default set is not fitted to these trials (docs/calibration.md "
+           "fits a few parameters to Tables I-III)")
+        + ". The sea trials had wind, GPS noise and latency, Kalman filters in the loop "
+        "and an operator; the simulation has "
+        + ("none of these." if rep.navigation == "ideal" else
+           "simulated sensor noise through the EKF, but no wind, waves or current.")
+        + " The metrics follow usvgnc.metrics.maneuvers, whose docstrings state each "
+        "reading of the paper's definitions (settling rule and its constants k and "
+        "e_min, crossing tolerance, U-turn extent and area).")
+    return "\n\n".join(out) + "\n"
+
+
+def _md_simple(rows: Sequence[Mapping], cols: Sequence[str], headers: Sequence[str]) -> str:
+    head = "| " + " | ".join(headers) + " |\n|" + "---|" * len(headers) + "\n"
+    body = ["| " + " | ".join(_cell(r[c], c) or "–" for c in cols) + " |" for r in rows]
+    return head + "\n".join(body) + "\n"
+
+
+_FIGURES = (
+    ("fig07_approach_uturn.png", "Fig. 7: approach to the line and first U-turn, psi_a = "
+                                 "60 deg, no adaptation: path and y1"),
+    ("fig08_line_trials.png", "Fig. 8: straight-line trials, psi_a = 60 / 30 / 90 deg "
+                              "(rows), without / with adaptation (columns)"),
+    ("fig09_generic_path.png", "Fig. 9: bell-shaped path, without and with adaptation"),
+    ("fig10_sharp_path.png", "Fig. 10: sharp bell path (0.063 1/m), without and with "
+                             "adaptation"),
+    ("fig11_time_series_no_adaptation.png", "Fig. 11: sharp path without adaptation: "
+                                            "y1, u* and u, psi, r* and r, delta"),
+    ("fig12_time_series_adaptation.png", "Fig. 12: sharp path with adaptation"),
+)
+
+
+def _completeness(rep: Reproduction) -> str:
+    """A warning paragraph for runs that did not do everything asked of them."""
+    missing = [f"straight line psi_a = {tr.group.psi_a_deg:.0f} deg "
+               f"{'with' if tr.group.adaptation else 'no'} adaptation"
+               for tr in rep.line if not tr.complete]
+    missing += [f"{r.variant} bell path run {r.index} "
+                f"{'with' if r.adaptation else 'no'} adaptation"
+                for r in (*rep.bell, *rep.sharp) if not r.complete]
+    if not missing:
+        return ""
+    return ("**Incomplete runs** (the steady state an inversion waits for was not "
+            "reached, or a leg was not finished, within the simulated time; the missing "
+            "rows are empty): " + "; ".join(missing) + ".\n")
+
+
+def render_report(rep: Reproduction) -> str:
+    """The Markdown report (see the module docstring)."""
+    t = rep.tables
+    parts = [
+        "# Bibuli et al. (2009), Section 5, in simulation\n",
+        "Generated by `usvgnc reproduce`"
+        + (" --quick (fewer manoeuvres and runs)" if rep.quick else "")
+        + f"; navigation = `{rep.navigation}` (metrics from the true trajectory); "
+        + ("Charlie parameter set: the defaults (docs/charlie-model.md) with "
+           + ", ".join(f"`{k} = {v}`" for k, v in rep.overrides.items())
+           if rep.overrides else
+           "default Charlie parameter set (docs/charlie-model.md)")
+        + "; paper gains k1 = 0.2, "
+        "k2 = 1.0, k_phi = 0.3, u = 1 m/s, U_min = 0.6 m/s, preview horizon 15 m. Cells "
+        "read `ours (paper)`; `–` is not measured or not given. The paper's numbers are "
+        "its Tables I-III (shipped with the package); Tables IV-V and the numbers of "
+        "the sharp-path trials are held out of our copy of the paper, so there only ours "
+        "are shown.\n",
+        "Straight-line trials: a 4 km line, the vehicle starting 30 m off it; the line is "
+        "inverted after 45 s of steady state (|y1| <= 1 m, |beta - phi| <= 10 deg). "
+        "Generic path: the bell path driven out, back and out again, approached at "
+        "psi_a = 60 deg from three different initial conditions per setting.\n",
+        _completeness(rep),
+        "## Table I. Straight-line following, no speed adaptation\n",
+        _md_line_table(t["table1_line_no_adaptation.csv"],
+                       rep.reference[REFERENCE_FILES[0]]),
+        "\n## Table II. Straight-line following, with speed adaptation\n",
+        _md_line_table(t["table2_line_with_adaptation.csv"],
+                       rep.reference[REFERENCE_FILES[1]]),
+        "\n## Table III. U-turn manoeuvre, means\n",
+    ]
+    p3 = _ref_table3(rep.reference[REFERENCE_FILES[2]])
+    rows3 = ["| metric | psi_a (deg) | no adaptation | with adaptation |",
+             "|---|---|---|---|"]
+    for r in t["table3_uturn_means.csv"]:
+        paper = p3.get((r["metric"], r["psi_a_deg"]), (math.nan, math.nan))
+        rows3.append(f"| E{{{r['metric']}}} | {r['psi_a_deg']:.0f} | "
+                     f"{_pair(r['no_adaptation'], paper[0])} | "
+                     f"{_pair(r['with_adaptation'], paper[1])} |")
+    parts.append("\n".join(rows3) + "\n")
+    parts += [
+        "\n## Table IV. Path following (bell path), steady-state A_ss (m)\n",
+        "Paper: held out.\n\n",
+        _md_simple(t["table4_path_following.csv"],
+                   TABLE_COLUMNS["table4_path_following.csv"],
+                   ("n", "no adaptation", "with adaptation")),
+        "\n## Table V. Steady-state E{A_ss} (m)\n",
+        "Paper: held out. Straight line: manoeuvres at psi_a = 30 and 60 deg (the paper "
+        "leaves 90 deg out of the steady-state analysis).\n\n",
+        _md_simple(t["table5_steady_state_means.csv"],
+                   TABLE_COLUMNS["table5_steady_state_means.csv"],
+                   ("case", "no adaptation", "with adaptation")),
+        "\n## Generic-path runs\n",
+        "Per run: steady states pooled over the legs; U-turn diameter and overshoot are "
+        "means over the end-of-path U-turns.\n\n",
+        _md_simple(t["generic_path_runs.csv"], TABLE_COLUMNS["generic_path_runs.csv"],
+                   ("path", "adaptation", "n", "A_ss (m)", "max abs y1 (m)",
+                    "max abs y1 curves (m)", "max abs y1 straight (m)", "RMS y1 (m)",
+                    "U-turn diam. (m)",
+                    "overshoot (m)", "min u (m/s)", "length (m)")),
+        "\n## Sharp path (0.063 1/m)\n",
+        "Paper: held out.\n\n",
+        "| metric | no adaptation | with adaptation |\n|---|---|---|\n"
+        + "\n".join(f"| {label} | {_f(r['no_adaptation'], 3)} | "
+                    f"{_f(r['with_adaptation'], 3)} |"
+                    for (_, label), r in zip(_SHARP_METRICS, t["sharp_path.csv"],
+                                             strict=True)) + "\n",
+        "\n## Discussion\n",
+        _discussion(rep),
+        "\n## Figures\n",
+        "\n".join(f"- {cap}: ![{name}](figures/{name})" for name, cap in _FIGURES) + "\n",
+    ]
+    text = "\n".join(p if p.endswith("\n") else p + "\n" for p in parts)
+    return re.sub(r"\n{3,}", "\n\n", text)
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _figures(rep: Reproduction) -> dict[str, bytes]:
+    from usvgnc.viz.paper_figures import (
+        fig7_approach_uturn,
+        fig8_line_grid,
+        fig_paths,
+        fig_time_series,
+        png_bytes,
+    )
+
+    files = {}
+    first = rep.line[0]
+    mans = first.maneuvers
+    t_end = mans[1]["t_end"] if len(mans) > 1 else float(first.columns["t"][-1])
+    files["fig07_approach_uturn.png"] = png_bytes(fig7_approach_uturn(
+        first.columns, LINE_POINTS, t_end,
+        f"psi_a = {first.group.psi_a_deg:.0f} deg, no adaptation"))
+    by = {(tr.group.psi_a_deg, tr.group.adaptation): tr for tr in rep.line}
+    panels = []
+    for psi in (60.0, 30.0, 90.0):
+        for adapt in (False, True):
+            if (psi, adapt) in by:
+                panels.append((f"psi_a = {psi:.0f} deg, "
+                               f"{'with' if adapt else 'no'} adaptation",
+                               by[(psi, adapt)].columns))
+    files["fig08_line_trials.png"] = png_bytes(fig8_line_grid(panels, LINE_POINTS))
+
+    def pick(runs, adapt):
+        return next(r for r in runs if r.adaptation == adapt)
+
+    for name, runs in (("fig09_generic_path.png", rep.bell),
+                       ("fig10_sharp_path.png", rep.sharp)):
+        files[name] = png_bytes(fig_paths(
+            [(f"{'with' if a else 'no'} adaptation", pick(runs, a).columns,
+              pick(runs, a).path) for a in (False, True)]))
+    for name, adapt in (("fig11_time_series_no_adaptation.png", False),
+                        ("fig12_time_series_adaptation.png", True)):
+        files[name] = png_bytes(fig_time_series(
+            pick(rep.sharp, adapt).columns,
+            f"sharp bell path, {'with' if adapt else 'no'} speed adaptation"))
+    return files
+
+
+def render_files(rep: Reproduction, progress: Progress | None = None) -> dict[str, bytes]:
+    """Every output file of the campaign as bytes, keyed by path relative to ``DIR``."""
+    files = {"report.md": render_report(rep).encode()}
+    for name, rows in rep.tables.items():
+        files[f"tables/{name}"] = table_csv(name, rows).encode()
+    if progress is not None:
+        progress(_STAGES[4], 4, len(_STAGES))
+    for name, data in _figures(rep).items():
+        files[f"figures/{name}"] = data
+    return files
+
+
+def reproduce(out_dir: str | os.PathLike, *, quick: bool = False,
+              navigation: str = "ideal", seed: int = 1,
+              overrides: Mapping[str, object] | None = None,
+              progress: Progress | None = None) -> Reproduction:
+    """Run the campaign, render every file, then write them all into ``out_dir``."""
+    rep = run_reproduction(quick=quick, navigation=navigation, seed=seed,
+                           overrides=overrides, progress=progress)
+    files = render_files(rep, progress)
+    write_files(FsPath(out_dir), files)
+    if progress is not None:
+        progress("done", len(_STAGES), len(_STAGES))
+    return rep

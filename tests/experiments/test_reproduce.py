@@ -1,0 +1,189 @@
+"""Section 5 campaign in simulation: trial segmentation, ``usvgnc reproduce``, shipped
+reference tables (usvgnc.experiments.trials, .reproduce, usvgnc.cli.reproduce)."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from usvgnc.cli.reproduce import register
+from usvgnc.experiments.reproduce import (
+    REFERENCE_FILES,
+    TABLE_COLUMNS,
+    load_reference,
+    table_csv,
+)
+from usvgnc.experiments.trials import (
+    LineGroup,
+    bell_scenario,
+    leg_metrics,
+    line_scenario,
+    line_trial_metrics,
+    oscillates,
+    run_line_trials,
+)
+from usvgnc.metrics.maneuvers import MANEUVER_KEYS
+from usvgnc.sim.simulate import simulate
+
+SHARED_REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference"
+
+# Paper numbers the report must quote (Table III means, overshoot means: Sec. 5).
+PAPER_NUMBERS = ("11.27", "16.78", "307.61", "8.73", "84.44", "2.39", "0.73")
+
+
+def _app() -> typer.Typer:
+    app = typer.Typer()
+
+    @app.callback()
+    def _root() -> None:
+        """Throwaway root so that ``reproduce`` stays a subcommand."""
+
+    register(app)
+    return app
+
+
+@pytest.fixture(scope="module")
+def quick_out(tmp_path_factory) -> tuple[Path, object]:
+    out = tmp_path_factory.mktemp("reproduce") / "out"
+    result = CliRunner().invoke(_app(), ["reproduce", "--out", str(out), "--quick"])
+    return out, result
+
+
+# ----------------------------------------------------------------------------- segmentation
+
+
+def test_line_trial_segmentation_finds_every_manoeuvre_in_order():
+    uturns = 3
+    sc = line_scenario(60.0, False, uturns, steady_s=30.0, duration=600.0)
+    cols = simulate(sc).columns
+    inversions = np.flatnonzero(np.diff(cols["inversions"])) + 1
+    assert inversions.size == uturns
+    rows = line_trial_metrics(cols)
+    assert len(rows) == uturns + 1  # the approach, then one per inversion
+    assert [r["uturn"] for r in rows] == [False] + [True] * uturns
+    t_E = [r["t_E"] for r in rows]
+    assert t_E[0] == 0.0
+    np.testing.assert_allclose(t_E[1:], cols["t"][inversions])
+    for r in rows:
+        assert set(MANEUVER_KEYS) <= set(r)
+        assert r["t_E"] < r["t_T"] <= r["t_S"] < r["t_end"]
+    for prev, nxt in itertools.pairwise(rows):
+        assert prev["t_end"] == pytest.approx(nxt["t_E"])
+    assert all(math.isnan(rows[0][k]) for k in ("L_par_m", "L_perp_m", "A_uturn_m2"))
+    for r in rows[1:]:
+        # A U-turn at the yaw-rate limit at about 1 m/s: metres, not centimetres or km.
+        assert 3.0 < r["L_perp_m"] < 40.0
+        assert 1.0 < r["L_par_m"] < 40.0
+        assert r["A_uturn_m2"] > 10.0
+        assert r["A_ss_m"] < 0.5
+
+
+def test_run_line_trials_pads_missing_manoeuvres_and_reports_the_approach():
+    groups = [LineGroup(60.0, False, 1, report_approach=True), LineGroup(30.0, True, 2)]
+    trials = run_line_trials(groups, steady_s=20.0)
+    assert [len(t.rows) for t in trials] == [2, 2]
+    assert [r["uturn"] for r in trials[0].rows] == [False, True]
+    assert all(t.complete for t in trials)
+    assert all(math.isfinite(r["L_perp_m"]) for t in trials for r in t.rows if r["uturn"])
+
+
+def test_leg_metrics_of_a_bell_run_measure_each_end_of_path_uturn():
+    sc = bell_scenario("sharp", True, legs=2, duration=900.0)
+    cols = simulate(sc).columns
+    mode = cols["mode"]
+    stop = int(np.flatnonzero(mode != 0)[0])
+    legs = leg_metrics({k: v[:stop] for k, v in cols.items()})
+    assert [leg["leg"] for leg in legs] == [1, 2]
+    assert math.isnan(legs[0]["uturn_diameter_m"])
+    assert 4.0 < legs[1]["uturn_diameter_m"] < 30.0
+    assert legs[1]["t_E"] < legs[1]["t_T"] <= legs[1]["t_S"] < legs[1]["t_end"]
+    assert all(leg["path_length_m"] > 100.0 for leg in legs)
+
+
+def test_oscillates_tells_a_limit_cycle_from_noise_and_from_a_decay():
+    t = np.arange(0.0, 200.0, 0.1)
+    rng = np.random.default_rng(0)
+    assert oscillates(1.5 * np.sin(2.0 * np.pi * t / 40.0))
+    assert not oscillates(0.3 * rng.standard_normal(t.size))
+    assert not oscillates(np.full(t.size, 0.8))
+    assert not oscillates(0.2 * np.sin(2.0 * np.pi * t / 40.0))
+
+
+# ----------------------------------------------------------------------------- reproduce
+
+
+def test_reproduce_quick_writes_every_table_with_its_columns(quick_out):
+    out, result = quick_out
+    assert result.exit_code == 0, result.output
+    for name, cols in TABLE_COLUMNS.items():
+        with open(out / "tables" / name, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+        assert tuple(rows[0]) == cols, name
+        assert len(rows) > 1, name
+        assert all(len(r) == len(cols) for r in rows), name
+    # The reference tables' own columns, exactly.
+    for name in REFERENCE_FILES:
+        assert tuple(load_reference(name)[0]) == TABLE_COLUMNS[name]
+    with open(out / "tables" / "table1_line_no_adaptation.csv", encoding="utf-8") as f:
+        t1 = list(csv.DictReader(f))
+    # Test 1 is the approach: no U-turn values, as in the paper.
+    assert t1[0]["n"] == "1"
+    assert t1[0]["L_par_m"] == t1[0]["L_perp_m"] == t1[0]["A_uturn_m2"] == ""
+    assert t1[1]["L_par_m"] != ""
+    with open(out / "tables" / "table5_steady_state_means.csv", encoding="utf-8") as f:
+        assert [r["case"] for r in csv.DictReader(f)] == ["straight_line", "generic_path"]
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert len(figures) == 6
+    for name in figures:
+        assert (out / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(out.rglob(".*.tmp"))
+
+
+def test_reproduce_report_quotes_the_paper_next_to_ours(quick_out):
+    out, result = quick_out
+    assert result.exit_code == 0, result.output
+    report = (out / "report.md").read_text(encoding="utf-8")
+    for number in PAPER_NUMBERS:
+        assert number in report, number
+    for heading in ("Table I.", "Table II.", "Table III.", "Table IV.", "Table V.",
+                    "Discussion"):
+        assert heading in report
+    assert "held out" in report
+    assert "figures/fig08_line_trials.png" in report
+
+
+def test_reproduce_rejects_bad_options_with_one_line(tmp_path):
+    runner = CliRunner()
+    r = runner.invoke(_app(), ["reproduce", "--out", str(tmp_path), "--navigation", "gps"])
+    assert r.exit_code == 2
+    assert "--navigation" in r.output
+    r = runner.invoke(_app(), ["reproduce"])
+    assert r.exit_code == 2
+    assert "--out" in r.output
+    assert not (tmp_path / "report.md").exists()
+
+
+def test_table_csv_leaves_unmeasured_cells_empty():
+    row = {"n": 15, "psi_a_deg": 90.0, "L_par_m": 7.84, "L_perp_m": 7.14,
+           "A_uturn_m2": 56.45, "overshoot_m": math.nan, "A_ss_m": 1.04}
+    text = table_csv("table2_line_with_adaptation.csv", [row])
+    assert text.splitlines()[1] == "15,90.00,7.840,7.140,56.450,,1.040"
+
+
+# ----------------------------------------------------------------------------- reference
+
+
+@pytest.mark.skipif(not SHARED_REFERENCE.is_dir(), reason="../shared/reference not present")
+@pytest.mark.parametrize("name", REFERENCE_FILES)
+def test_shipped_reference_tables_equal_the_shared_ones(name):
+    from importlib import resources
+
+    shipped = resources.files("usvgnc").joinpath("data", "reference", name).read_bytes()
+    assert shipped == (SHARED_REFERENCE / name).read_bytes()
