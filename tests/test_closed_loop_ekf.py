@@ -38,7 +38,7 @@ def test_gps_timeout_slows_down_holds_heading_and_resumes():
     assert np.max(np.abs(psi - psi[0])) < np.radians(3.0)  # heading held on the compass
     # bounded dead-reckoning error, re-convergence afterwards, path following resumed
     err = np.hypot(r["x_hat"] - r["x"], r["y_hat"] - r["y"])
-    assert err.max() < 8.2  # the bound derived in tests/navigation (outage of 30 s: 8.2 m)
+    assert err.max() < 8.0  # the bound derived in tests/navigation (outage of 30 s: 8.0 m)
     assert np.all(err[r.t > 200.0] < 3.0)
     assert np.max(np.abs(r["y1"][r.t > 250.0])) < 1.0
 

@@ -84,13 +84,17 @@ def _closed_loop_yaw(n, r_ref, seconds=20.0, dt=0.01, vehicle=V):
 
 
 def test_yaw_rate_loop_tracks_without_steady_error_at_two_speeds():
+    # integral action: no steady error. With the calibrated omega_r = 0.2 rad/s the
+    # proportional gain clamps at 0 (2 zeta omega I_r < |g'|): feedforward sets the yaw
+    # rate within the plant's 1.2 s and the integral trims the rest with a slow pole
+    # Ki / |g'| = 0.024 / 0.82 1/s (34 s): checked after 300 s.
     for n in (1.0, 0.65):
-        r, st_end = _closed_loop_yaw(n, 0.08)
+        r, st_end = _closed_loop_yaw(n, 0.08, seconds=300.0)
         assert abs(r[-1] - 0.08) < 1e-4
     # the rudder needed grows as 1/n^2 (paper, Figs. 11-12 discussion): by hand from eq. 6
     # at r' = 0, delta = -(k_r r + k_rr r|r|) / n^2 - k_n
     for n in (1.0, 0.65):
-        _, st_end = _closed_loop_yaw(n, 0.08)
+        _, st_end = _closed_loop_yaw(n, 0.08, seconds=300.0)
         expected = -(V.k_r * 0.08 + V.k_rr * 0.08**2) / n**2 - V.k_n
         assert math.isclose(st_end.delta, expected, rel_tol=1e-4)
 

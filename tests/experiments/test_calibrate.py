@@ -41,10 +41,8 @@ def test_residuals_weigh_lengths_areas_and_overshoots():
 
 def test_shipped_calibrated_set_is_a_valid_override_within_bounds():
     values = load_calibrated()
-    assert values["vehicle.sway"] is True
     for p in PARAMETERS:
         assert p.lower <= values[p.key] <= p.upper, p.key
     vp, r_max = vehicle_from_overrides(values)
-    assert vp.sway and r_max == pytest.approx(math.radians(
-        values["control.yaw_rate_limit_deg_s"]))
-    assert vp.k_v == values["vehicle.params.k_v"]
+    assert r_max == pytest.approx(math.radians(values["control.yaw_rate_limit_deg_s"]))
+    assert vp.m_u == values["vehicle.params.m_u"]

@@ -87,7 +87,7 @@ def test_line_trial_segmentation_finds_every_manoeuvre_in_order():
 
 def test_run_line_trials_pads_missing_manoeuvres_and_reports_the_approach():
     groups = [LineGroup(60.0, False, 1, report_approach=True), LineGroup(30.0, True, 2)]
-    trials = run_line_trials(groups, steady_s=20.0)
+    trials = run_line_trials(groups)  # the campaign's steady period (STEADY_S)
     assert [len(t.rows) for t in trials] == [2, 2]
     assert [r["uturn"] for r in trials[0].rows] == [False, True]
     assert all(t.complete for t in trials)

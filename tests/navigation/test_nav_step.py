@@ -76,12 +76,13 @@ def test_gps_outage_of_30_s_dead_reckons_within_the_derived_bound(seed):
     - current: ``|e_c| <= sqrt(2) 0.05 m/s`` (the per-component accuracy of
       ``test_cross_current_is_estimated_within_120_s``), over ``T = 30 s``: 2.12 m;
     - surge: eq. 5 is exact here, so a surge error decays as ``exp(-t / tau_u)`` with
-      ``tau_u = m_u / |k_u + 2 k_uu u| = 5 s`` and contributes at most ``3 sigma_u tau_u``
-      with the filter's steady ``sigma_u = 0.05 m/s`` (module doc of the EKF): 0.75 m;
+      ``tau_u = m_u / |k_u + 2 k_uu u| = 3.92 s`` (calibrated m_u = 7.063) and contributes
+      at most ``3 sigma_u tau_u`` with the filter's steady ``sigma_u = 0.05 m/s`` (module
+      doc of the EKF): 0.59 m;
     - heading: the compass keeps running, ``|e_psi| <= 3 sigma_compass = 3 deg``, giving
       ``u T 3 sigma_compass``: 1.57 m.
 
-    Sum: B = 8.2 m. We also require the error to stay inside the filter's own 99.9 %
+    Sum: B = 8.0 m. We also require the error to stay inside the filter's own 99.9 %
     ellipse (its covariance grows honestly through the outage), and, after the outage,
     the error to be back below ``3 sigma_gps`` within 20 s.
     """
@@ -97,7 +98,7 @@ def test_gps_outage_of_30_s_dead_reckons_within_the_derived_bound(seed):
     tau_u = vp.m_u / abs(vp.k_u + 2.0 * vp.k_uu * u)
     bound = (math.sqrt(chi2.ppf(0.999, 2)) * SIGMA_GPS + T * math.sqrt(2.0) * 0.05
              + 3.0 * 0.05 * tau_u + u * T * 3.0 * DEFAULT_SENSORS.compass_sigma_rad)
-    assert bound == pytest.approx(8.2, abs=0.05)
+    assert bound == pytest.approx(8.0, abs=0.05)
 
     outage = (t >= 100.0) & (t < 130.0)
     assert not noise.gps_valid[outage].any()
@@ -148,7 +149,9 @@ def test_fifty_metre_outlier_without_the_gate_would_have_hurt():
     no_gate = make_nav_params(DT, ekf=base.ekf._replace(gate_gps=math.inf))
     rep_open, _ = run_filter(truth, None, noise=bad, params=no_gate)
     rep_gated, _ = run_filter(truth, None, noise=bad)
-    assert np.hypot(*(rep_open.xhat[1200, :2] - rep.xhat[1200, :2])) > 5.0
+    # without the gate the outlier drags the estimate several metres (4.8 m measured with
+    # the calibrated m_u, 5.6 m with the hand-chosen one); gated, under 1 m
+    assert np.hypot(*(rep_open.xhat[1200, :2] - rep.xhat[1200, :2])) > 4.0
     assert np.hypot(*(rep_gated.xhat[1200, :2] - rep.xhat[1200, :2])) < 1.0
 
 

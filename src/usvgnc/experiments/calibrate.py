@@ -1,8 +1,8 @@
 """Calibration of a few Charlie parameters to the straight-line trials (Tables I-III).
 
-The paper does not print the identified coefficients of eqs. 5-6, so the default set of
-:data:`usvgnc.vehicles.charlie.CHARLIE_DEFAULT` is chosen, not fitted
-(``docs/charlie-model.md``). This module fits the handful of parameters that set the size
+The paper does not print the identified coefficients of eqs. 5-6, so the parameter set
+was first chosen by hand (``Parameter.default``, ``docs/charlie-model.md``). This module
+fits the handful of parameters that set the size
 and shape of a U-turn to the paper's straight-line trials ONLY, never to the generic-path
 results (which stay a prediction):
 
@@ -12,9 +12,7 @@ results (which stay a prediction):
   rate follows its reference (the paper's "delay in copying the reference angular
   speed");
 - ``vehicle.params.m_u``: surge inertia, i.e. how fast the boat slows down when speed
-  adaptation asks for U_min in the turn;
-- ``vehicle.params.k_v`` with ``vehicle.sway = true``: the leeway gain of the sway model
-  (the hull sliding out of the turn, which the paper names).
+  adaptation asks for U_min in the turn.
 
 Targets (:func:`targets`): the U-turn means of Table III (L_par, L_perp, A_U-turn at 30,
 60 and 90 deg, without and with adaptation) and the mean overshoot of the U-turns at 30
@@ -75,7 +73,7 @@ class Parameter:
     lower, upper : float
         Physically plausible range (the fit never leaves it).
     default : float
-        The value of the default set.
+        The hand-chosen value before calibration (the reference of the comparison).
     log : bool
         Search in log coordinates (scale-like parameters).
     unit : str
@@ -98,21 +96,23 @@ PARAMETERS = (
               "yaw-rate loop natural frequency (controller bandwidth)"),
     Parameter("vehicle.params.m_u", 3.0, 12.0, 9.0, True, "normalised",
               "surge inertia; surge time constant at cruise 1.7-6.7 s"),
-    Parameter("vehicle.params.k_v", 0.0, 2.0, 1.0, False, "s",
-              "leeway gain of the sway model, steady v_r = -k_v u_r r: drift angle up "
-              "to 13 deg at 6.5 deg/s and 1 m/s"),
 )
 """The fitted parameters and their bounds. Fixed: everything else (k_u, k_uu so that the
 boat cruises at 1 m/s at n = 1; I_r, k_r, k_rr, so the open-loop yaw dynamics; rudder
 limits; the paper's guidance gains). The yaw inertia ``I_r`` is not fitted: the trials
 constrain the lag of the closed yaw loop, which ``omega_r`` and ``I_r`` set together, and
-with both free the fit runs to the edge of the box. ``k_v`` stops at 2 s: beyond, the
-leeway makes the course answer the rudder the wrong way first for long enough that, with
-a slow yaw loop, the closed loop (the course-based law of eq. 8) falls into a yaw limit
-cycle on a straight line, which the trials do not show."""
+with both free the fit runs to the edge of the box. The leeway gain ``k_v`` of the sway
+model is not fitted either: an earlier fit with it (sway on) pushed it to its bound
+(2 s) and gained on the U-turn lengths, but the leeway is not in the EKF's process model,
+so with the filter in the loop the straight-line A_ss tripled (0.60 m against the
+trials' 0.08-0.34 m). Plausible physics over a perfect fit: the sway model stays an
+option (``[vehicle] sway``) and out of the default set."""
 
-FIXED = {"vehicle.sway": True}
-"""Set in every calibration run: the sway (leeway) model is on, since k_v is fitted."""
+HAND_CHOSEN = {p.key: p.default for p in PARAMETERS}
+"""The hand-chosen set before calibration, as overrides."""
+
+FIXED: dict[str, object] = {}
+"""Set in every calibration run (nothing: the plant is the paper's practical model)."""
 
 OVERSHOOT_SCALE_M = 2.0
 AREA_WEIGHT = 0.5
@@ -224,12 +224,11 @@ class Calibration:
     values : dict
         Fitted value per dotted key (:data:`PARAMETERS`), plus :data:`FIXED`.
     cost, default_cost : float
-        Sum of squared residuals of the fit and of the default set (same targets, sway
-        off as in the defaults).
+        Sum of squared residuals of the fit and of the hand-chosen set (same targets).
     targets : list of Target
     fitted, default : dict
         Simulated means (keyed ``(metric, psi_a_deg, adaptation)``) of the fit and of the
-        default set.
+        hand-chosen set.
     residuals : list of float
         Per target, for the fit.
     evaluations : int
@@ -284,7 +283,7 @@ def calibrate(levels: int = 5, maxiter: int = 150, threads: int | None = None,
     z = res.x if res.fun <= c0 else np.array(z0)
     values = [round(_from_unit(p, float(zi)), 6) for p, zi in zip(PARAMETERS, z, strict=True)]
     cost, residuals, fitted = evaluate(values, tgts, threads)
-    default_means = simulate_means({}, threads=threads)
+    default_means = simulate_means(HAND_CHOSEN, threads=threads)
     default_cost = float(np.sum(np.square(
         [residual(t, default_means[(t.metric, t.psi_a_deg, t.adaptation)]) for t in tgts])))
     return Calibration(
@@ -346,8 +345,8 @@ def calibration_toml(cal: Calibration) -> str:
         tables.setdefault(section, {})[name] = value
     lines = [
         "# Charlie parameters fitted to the paper's straight-line trials (Tables I-III)",
-        "# by usvgnc.experiments.calibrate (scripts/calibrate.py). NOT the default set:",
-        "# merge [scenario.*] into a scenario to use it. See docs/calibration.md.",
+        "# by usvgnc.experiments.calibrate (scripts/calibrate.py). Adopted as the default",
+        "# set (CHARLIE_DEFAULT and the [control] defaults). See docs/calibration.md.",
         "",
         "[fit]",
         f"cost = {cal.cost!r}",
@@ -406,14 +405,14 @@ def calibration_markdown(cal: Calibration, check: Mapping | None = None) -> str:
     quantities, and (``check``) the EKF campaign with the fitted set."""
     default_over = {p.key: p.default for p in PARAMETERS}
     ch_fit = _characteristics(cal.values)
-    ch_def = _characteristics({})
+    ch_def = _characteristics(HAND_CHOSEN)
     lines = [
         "# Calibration of the Charlie model to the straight-line trials",
         "",
         "Generated by `python scripts/calibrate.py` (`usvgnc.experiments.calibrate`). "
-        "The default parameter set (`CHARLIE_DEFAULT`, docs/charlie-model.md) is NOT "
-        "changed by this; the fitted set is in `src/usvgnc/data/charlie_calibrated.toml` "
-        "for the maintainers to adopt or not.",
+        "The fitted set, in `src/usvgnc/data/charlie_calibrated.toml`, is adopted as the "
+        "default (`CHARLIE_DEFAULT` and the `[control]` defaults, docs/charlie-model.md); "
+        "the column 'hand-chosen' is the set chosen before calibration.",
         "",
         "## What is fitted, to what",
         "",
@@ -432,16 +431,15 @@ def calibration_markdown(cal: Calibration, check: Mapping | None = None) -> str:
         "",
         "## Parameters",
         "",
-        "| parameter | default | fitted | bounds | unit | meaning |",
+        "| parameter | hand-chosen | fitted | bounds | unit | meaning |",
         "|---|---|---|---|---|---|",
     ]
     for p in PARAMETERS:
         lines.append(f"| `{p.key}` | {default_over[p.key]:g} | {cal.values[p.key]:.3f} | "
                      f"[{p.lower:g}, {p.upper:g}] | {p.unit} | {p.meaning} |")
     lines += [
-        "| `vehicle.sway` | false | true | | | leeway model on (k_v is fitted) |",
         "",
-        f"Cost: {cal.cost:.3f} fitted, {cal.default_cost:.3f} with the default set "
+        f"Cost: {cal.cost:.3f} fitted, {cal.default_cost:.3f} with the hand-chosen set "
         f"(best grid point: " + ", ".join(f"{k.rsplit('.', 1)[-1]} = {v:.3g}"
                                           for k, v in cal.grid_best.items()) + ").",
         "",
@@ -474,9 +472,9 @@ def calibration_markdown(cal: Calibration, check: Mapping | None = None) -> str:
     if check:
         lines += ["## The fitted set in the full campaign (EKF navigation)", "",
                   "`usvgnc.experiments.reproduce.run_reproduction(navigation=\"ekf\", "
-                  "overrides=<fitted>)` against the defaults, Table III means and the "
-                  "generic-path predictions (not fitted):", "",
-                  "| quantity | paper | default | fitted |", "|---|---|---|---|"]
+                  "overrides=<fitted>)` against the hand-chosen set, Table III means and "
+                  "the generic-path predictions (not fitted):", "",
+                  "| quantity | paper | hand-chosen | fitted |", "|---|---|---|---|"]
         for label, paper, d, f in check["rows"]:
             lines.append(f"| {label} | {paper} | {_f(d)} | {_f(f)} |")
         for note in check.get("notes", ()):
@@ -541,7 +539,7 @@ def campaign_check(cal: Calibration, navigation: str = "ekf") -> dict:
     from usvgnc.experiments.reproduce import run_reproduction
 
     reps = {name: run_reproduction(navigation=navigation, overrides=over)
-            for name, over in (("default", None), ("fitted", cal.values))}
+            for name, over in (("default", HAND_CHOSEN), ("fitted", cal.values))}
     p3 = {(r["metric"], _num(r["psi_a_deg"])): r
           for r in load_reference(REFERENCE_FILES[2])}
     rows = []
@@ -591,7 +589,7 @@ def campaign_check(cal: Calibration, navigation: str = "ekf") -> dict:
     c_fit_a = curves("fitted", True)
     notes = [
         "On the generic path, which the fit never saw, max |y1| in the curves of the bell "
-        f"path without adaptation is {_f(c_def)} m with the default set "
+        f"path without adaptation is {_f(c_def)} m with the hand-chosen set "
         f"({_f(s_def)} m on the straight lead-in) and {_f(c_fit)} m with the fitted set "
         f"({_f(s_fit)} m on the lead-in); speed adaptation takes the latter to "
         f"{_f(c_fit_a)} m ({_pct(c_fit_a, c_fit)})."
@@ -609,7 +607,7 @@ def campaign_check(cal: Calibration, navigation: str = "ekf") -> dict:
         notes.append(
             f"Under the EKF the fitted set keeps a straight line less well (E{{A_ss}} "
             f"{_f(line_ss['fitted'])} m against {_f(line_ss['default'])} m with the "
-            f"defaults; at sea {min(ss_paper):.2f}-{max(ss_paper):.2f} m per manoeuvre). "
+            f"hand-chosen set; at sea {min(ss_paper):.2f}-{max(ss_paper):.2f} m per manoeuvre). "
             "The fit, made with ideal navigation, cannot see this: the leeway it asks "
             "for (k_v) is not in the EKF's process model, whose prediction between GPS "
             "fixes then drifts sideways, and the course-based law follows the drifting "

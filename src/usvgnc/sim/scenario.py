@@ -160,13 +160,16 @@ class SpeedSection(_Section):
 
 
 class ControlSection(_Section):
-    """``[control]``: closed-loop poles and limits of the dynamic controllers."""
+    """``[control]``: closed-loop poles and limits of the dynamic controllers.
+
+    ``omega_r`` and ``yaw_rate_limit_deg_s`` default to their calibration against the
+    paper's straight-line trials (``docs/calibration.md``)."""
 
     omega_u: float = Field(0.5, gt=0, description="surge loop natural frequency (rad/s)")
     zeta_u: float = Field(1.0, gt=0)
-    omega_r: float = Field(1.0, gt=0, description="yaw-rate loop natural frequency (rad/s)")
+    omega_r: float = Field(0.2, gt=0, description="yaw-rate loop natural frequency (rad/s)")
     zeta_r: float = Field(0.9, gt=0)
-    yaw_rate_limit_deg_s: float = Field(7.5, gt=0, le=90, description="|r*| limit")
+    yaw_rate_limit_deg_s: float = Field(6.207, gt=0, le=90, description="|r*| limit")
 
 
 class GpsOutage(_Section):

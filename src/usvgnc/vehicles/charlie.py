@@ -108,7 +108,7 @@ class VehicleState(NamedTuple):
 
 
 CHARLIE_DEFAULT = CharlieParams(
-    m_u=9.0,
+    m_u=7.063,
     k_u=-0.2,
     k_uu=-0.8,
     k_nndd=-0.5,
