@@ -85,7 +85,13 @@ from usvgnc.errors import ConfigError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.types import NavSolution
 from usvgnc.navigation.sensors import DEFAULT_SENSORS, SensorParams, check_sensor_params
-from usvgnc.vehicles.charlie import CharlieParams
+from usvgnc.vehicles.charlie import (
+    CharlieParams,
+    surge_acceleration,
+    surge_acceleration_du,
+    yaw_acceleration,
+    yaw_acceleration_dr,
+)
 
 __all__ = [
     "ICE",
@@ -235,14 +241,13 @@ def process_model(p, xs, n, delta):
     psi = xs[IPSI]
     u = xs[IU]
     r = xs[IR]
-    n2 = n * n
     f = np.zeros(NX)
     f[IX] = u * math.cos(psi) + xs[ICN]
     f[IY] = u * math.sin(psi) + xs[ICE]
     f[IPSI] = r
-    f[IU] = (p.k_u * u + p.k_uu * u * u + p.k_nndd * n2 * delta * delta + n2) / p.m_u
+    f[IU] = surge_acceleration(p, u, n, delta)
     if p.yaw_model:
-        f[IR] = (p.k_r * r + p.k_rr * r * abs(r) + p.k_n * n2 + n2 * delta) / p.I_r
+        f[IR] = yaw_acceleration(p, r, n, delta)
     return f
 
 
@@ -266,9 +271,9 @@ def process_jacobian(p, xs, n, delta):
     A[IY, IU] = s
     A[IY, ICE] = 1.0
     A[IPSI, IR] = 1.0
-    A[IU, IU] = (p.k_u + 2.0 * p.k_uu * u) / p.m_u
+    A[IU, IU] = surge_acceleration_du(p, u)
     if p.yaw_model:
-        A[IR, IR] = (p.k_r + 2.0 * p.k_rr * abs(r)) / p.I_r
+        A[IR, IR] = yaw_acceleration_dr(p, r)
     return A
 
 

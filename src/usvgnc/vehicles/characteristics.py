@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from usvgnc.vehicles.charlie import CharlieParams
+from usvgnc.vehicles.charlie import CharlieParams, steady_n_for_surge
 
 __all__ = ["characteristics", "steady_surge", "steady_yaw_rate"]
 
@@ -27,10 +27,6 @@ def steady_surge(p: CharlieParams, n: float, delta: float = 0.0) -> float:
 def steady_yaw_rate(p: CharlieParams, n: float, delta: float) -> float:
     """Yaw rate (rad/s, delta > 0) at which eq. 6 balances, asymmetry ``k_n`` included."""
     return _positive_root(-p.k_rr, -p.k_r, -n * n * (delta + p.k_n))
-
-
-def _n_for_surge(p: CharlieParams, u: float) -> float:
-    return math.sqrt(-(p.k_u * u + p.k_uu * u * u))
 
 
 def characteristics(p: CharlieParams, yaw_rate_limit: float | None = None) -> dict:
@@ -53,7 +49,7 @@ def characteristics(p: CharlieParams, yaw_rate_limit: float | None = None) -> di
         "surge_time_constant_s": p.m_u / abs(p.k_u + 2.0 * p.k_uu * u_cruise),
     }
     for U in (1.0, 0.6):
-        n = _n_for_surge(p, U)
+        n = steady_n_for_surge(p, U)
         r_max = steady_yaw_rate(p, n, p.delta_max)
         u_turn = steady_surge(p, n, p.delta_max)
         key = f"{U:.1f}"

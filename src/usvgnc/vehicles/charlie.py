@@ -39,6 +39,10 @@ __all__ = [
     "charlie_derivatives",
     "charlie_rk4_step",
     "steady_n_for_surge",
+    "surge_acceleration",
+    "surge_acceleration_du",
+    "yaw_acceleration",
+    "yaw_acceleration_dr",
 ]
 
 
@@ -127,6 +131,40 @@ CHARLIE_DEFAULT = CharlieParams(
 
 
 @kernel
+def surge_acceleration(p, u, n, delta):
+    """Eq. 5: ``u_r' = (k_u u + k_uu u^2 + k_nndd n^2 delta^2 + n^2) / m_u`` (m/s^2).
+
+    ``p`` is any record with the fields ``m_u, k_u, k_uu, k_nndd`` (the vehicle, or the
+    model inside a filter): the one place eq. 5 is written.
+    """
+    n2 = n * n
+    return (p.k_u * u + p.k_uu * u * u + p.k_nndd * n2 * delta * delta + n2) / p.m_u
+
+
+@kernel
+def surge_acceleration_du(p, u):
+    """``d u_r' / d u_r`` of eq. 5 (1/s)."""
+    return (p.k_u + 2.0 * p.k_uu * u) / p.m_u
+
+
+@kernel
+def yaw_acceleration(p, r, n, delta):
+    """Eq. 6: ``r' = (k_r r + k_rr r|r| + k_n n^2 + n^2 delta) / I_r`` (rad/s^2).
+
+    ``p`` is any record with the fields ``I_r, k_r, k_rr, k_n``: the one place eq. 6 is
+    written.
+    """
+    n2 = n * n
+    return (p.k_r * r + p.k_rr * r * abs(r) + p.k_n * n2 + n2 * delta) / p.I_r
+
+
+@kernel
+def yaw_acceleration_dr(p, r):
+    """``d r' / d r`` of eq. 6 (1/s)."""
+    return (p.k_r + 2.0 * p.k_rr * abs(r)) / p.I_r
+
+
+@kernel
 def charlie_derivatives(p, psi, u, v, r, n, delta, current_n, current_e):
     """Right-hand side of eqs. 1, 5, 6 (and the optional leeway model).
 
@@ -134,9 +172,8 @@ def charlie_derivatives(p, psi, u, v, r, n, delta, current_n, current_e):
     """
     c = math.cos(psi)
     s = math.sin(psi)
-    n2 = n * n
-    du = (p.k_u * u + p.k_uu * u * u + p.k_nndd * n2 * delta * delta + n2) / p.m_u
-    dr = (p.k_r * r + p.k_rr * r * abs(r) + p.k_n * n2 + n2 * delta) / p.I_r
+    du = surge_acceleration(p, u, n, delta)
+    dr = yaw_acceleration(p, r, n, delta)
     dv = (-p.k_v * u * r - v) / p.tau_v if p.sway else 0.0
     return u * c - v * s + current_n, u * s + v * c + current_e, r, du, dv, dr
 
