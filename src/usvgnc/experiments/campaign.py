@@ -51,7 +51,6 @@ import json
 import math
 import os
 import re
-import tomllib
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
@@ -71,7 +70,7 @@ from usvgnc.experiments.engines import (
     make_engine,
     with_overrides,
 )
-from usvgnc.sim.scenario import build_path, parse_scenario
+from usvgnc.sim.scenario import build_path, parse_scenario, read_toml
 
 __all__ = [
     "Campaign",
@@ -363,18 +362,6 @@ class Campaign:
         return hashlib.sha256(_json(doc).encode()).hexdigest()
 
 
-def _read_toml(file: FsPath, what: str) -> dict:
-    where = str(file)
-    try:
-        return tomllib.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{where}: {what} file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{where}: cannot read {what} file ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{where}: invalid TOML: {exc}") from None
-
-
 def _child(seed: int, i: int) -> np.random.SeedSequence:
     """``SeedSequence(seed).spawn(...)[i]``, made directly (no list of all children)."""
     return np.random.SeedSequence(seed, spawn_key=(i,))
@@ -391,13 +378,13 @@ def _seeds(seed: int, n_runs: int) -> tuple[np.random.SeedSequence, np.ndarray]:
 def load_campaign(file: str | FsPath) -> Campaign:
     """Read, validate and expand a campaign file (see the module docstring)."""
     file = FsPath(file)
-    spec = parse_campaign(_read_toml(file, "campaign"), str(file))
+    spec = parse_campaign(read_toml(file, "campaign"), str(file))
     base_file = FsPath(spec.base)
     if not base_file.is_absolute():
         base_file = file.parent / base_file
     if not base_file.is_file():
         raise ConfigError(f"{file}: base: scenario file not found ({base_file})")
-    base = _read_toml(base_file, "base scenario")
+    base = read_toml(base_file, "base scenario")
 
     grid_keys = tuple(spec.grid)
     grid_points = tuple(itertools.product(*spec.grid.values())) if grid_keys else ((),)

@@ -20,7 +20,7 @@ from usvgnc.paths import builders
 from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
 
-__all__ = ["Scenario", "build_path", "load_scenario", "parse_scenario"]
+__all__ = ["Scenario", "build_path", "load_scenario", "parse_scenario", "read_toml"]
 
 Point = tuple[float, float]
 
@@ -294,18 +294,26 @@ def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:
         raise ConfigError(_format_error(source, exc)) from None
 
 
-def load_scenario(file: str | FsPath) -> Scenario:
-    """Read and validate a TOML scenario file."""
+def read_toml(file: str | FsPath, what: str = "") -> dict:
+    """Parse a TOML file; any failure is one :class:`ConfigError` line naming the file.
+
+    ``what`` names the kind of file in the messages (e.g. "base scenario").
+    """
     file = FsPath(file)
+    kind = f"{what} file" if what else "file"
     try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
+        return tomllib.loads(file.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ConfigError(f"{file}: file not found") from None
+        raise ConfigError(f"{file}: {kind} not found") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{file}: cannot read ({exc})") from None
+        raise ConfigError(f"{file}: cannot read {kind} ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{file}: invalid TOML: {exc}") from None
-    return parse_scenario(data, str(file))
+
+
+def load_scenario(file: str | FsPath) -> Scenario:
+    """Read and validate a TOML scenario file."""
+    return parse_scenario(read_toml(file), str(file))
 
 
 def build_path(section, base_dir: FsPath | None = None, source: str = "<scenario>") -> Path:
