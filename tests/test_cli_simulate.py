@@ -101,3 +101,15 @@ def test_console_script_runs_the_built_in_default(tmp_path):
     assert (tmp_path / "plot.png").exists()
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["legs_started"] >= 2  # the demo drives the bell path both ways
+
+
+def test_degraded_navigation_is_reported(tmp_path):
+    sc = tmp_path / "s.toml"
+    sc.write_text(GOOD + '\n[navigation]\nmode = "ekf"\ngps_timeout_s = 5.0\n'
+                  '[[navigation.gps_outage]]\nstart = 20.0\nend = 40.0\n')
+    res = invoke("simulate", str(sc), "--out", str(tmp_path / "o"))
+    assert res.exit_code == 0, res.output
+    assert "warning: navigation degraded" in res.output
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert 14.0 < metrics["nav_degraded_s"] <= 16.0  # 25..40 s, the last fix at 19 s
+    assert 24.0 < metrics["nav_degraded_first_s"] < 26.0

@@ -59,6 +59,12 @@ def simulate(
     except USVError as exc:
         _fail(str(exc))
     console.print(f"Wrote {out}/trajectory.csv, metrics.json, plot.png")
+    if metrics.get("nav_degraded_s"):
+        err_console.print(
+            f"warning: navigation degraded (no GPS fix for longer than "
+            f"navigation.gps_timeout_s) from t = {metrics['nav_degraded_first_s']:.1f} s, "
+            f"{metrics['nav_degraded_s']:.1f} s in all: safe action "
+            f"({sc.navigation.degraded_action})", markup=False, highlight=False)
     for key in ("max_abs_y1_m", "t_converged_s", "rms_y1_after_convergence_m",
                 "mean_surge_m_s", "distance_along_path_m"):
         value = metrics.get(key)

@@ -15,7 +15,9 @@ Definitions (``band`` defaults to :data:`CONVERGED_Y1_M`):
 - ``mean_surge_m_s`` (water-relative surge), ``mean_ground_speed_m_s``: over the run;
 - ``distance_along_path_m``: progress of the virtual target summed over legs,
   ``sum |s'| dt`` while following; ``distance_over_ground_m``;
-- ``legs_started``; ``ended_following_s``: when the path-end action began (None if never).
+- ``legs_started``; ``ended_following_s``: when the path-end action began (None if never);
+- ``nav_degraded_s``: time spent in the degraded-navigation safe action (no GPS fix for
+  longer than the timeout), ``nav_degraded_first_s`` its first instant (None if never).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from usvgnc.sim.kernel import (
     C_GROUND_SPEED,
     C_LEG,
     C_MODE,
+    C_NAV_DEGRADED,
     C_S_DOT,
     C_T,
     C_U,
@@ -67,13 +70,15 @@ class RunAccumulator(NamedTuple):
     x_prev: float
     y_prev: float
     legs: float
+    degraded_rows: int
+    t_first_degraded: float
 
 
 def initial_accumulator() -> RunAccumulator:
     """Accumulator before the first record."""
     nan = math.nan
     return RunAccumulator(0, nan, nan, True, nan, 0.0, True, nan, 0.0, 0.0, 0, 0.0, 0.0,
-                          0.0, 0.0, nan, nan, 0.0)
+                          0.0, 0.0, nan, nan, 0.0, 0, nan)
 
 
 @kernel
@@ -114,11 +119,15 @@ def accumulate(a, rec, band):
             conv_max = max(conv_max, ay)
             conv_sum_sq += ay * ay
             conv_rows += 1
+    degraded = rec[C_NAV_DEGRADED] != 0.0
+    t_first_degraded = a.t_first_degraded
+    if degraded and a.degraded_rows == 0:
+        t_first_degraded = t
     return RunAccumulator(
         a.rows + 1, t_first, t, following, t_end_follow, max_abs, pending, t_conv,
         conv_max, conv_sum_sq, conv_rows, a.sum_u + rec[C_U],
         a.sum_ground_speed + rec[C_GROUND_SPEED], sum_abs_s_dot, distance, x, y,
-        max(a.legs, rec[C_LEG]),
+        max(a.legs, rec[C_LEG]), a.degraded_rows + (1 if degraded else 0), t_first_degraded,
     )
 
 
@@ -137,7 +146,7 @@ METRIC_KEYS = (
     "duration_s", "max_abs_y1_m", "t_converged_s", "convergence_band_m",
     "max_abs_y1_after_convergence_m", "rms_y1_after_convergence_m", "mean_surge_m_s",
     "mean_ground_speed_m_s", "distance_along_path_m", "distance_over_ground_m",
-    "legs_started", "ended_following_s",
+    "legs_started", "ended_following_s", "nav_degraded_s", "nav_degraded_first_s",
 )
 """Keys of a metrics record, in order."""
 
@@ -160,6 +169,8 @@ def metrics_from_accumulator(a: RunAccumulator, dt: float, band: float) -> dict:
         "distance_over_ground_m": float(a.distance),
         "legs_started": int(a.legs),
         "ended_following_s": _none_if_nan(a.t_end_follow),
+        "nav_degraded_s": a.degraded_rows * dt,
+        "nav_degraded_first_s": _none_if_nan(a.t_first_degraded),
     }
 
 

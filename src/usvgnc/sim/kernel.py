@@ -76,6 +76,7 @@ C_Y1 = COLUMNS.index("y1")
 C_S_DOT = COLUMNS.index("s_dot")
 C_MODE = COLUMNS.index("mode")
 C_LEG = COLUMNS.index("leg")
+C_NAV_DEGRADED = COLUMNS.index("nav_degraded")
 
 
 class SimParams(NamedTuple):
