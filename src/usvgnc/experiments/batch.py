@@ -26,7 +26,13 @@ from usvgnc.metrics.basic import (
     metrics_from_accumulator,
 )
 from usvgnc.paths.core import PathArrays
-from usvgnc.sim.kernel import COLUMNS, closed_loop_step, run_closed_loop
+from usvgnc.sim.kernel import (
+    COLUMNS,
+    NAV_EKF,
+    closed_loop_step,
+    ideal_closed_loop_step,
+    run_closed_loop,
+)
 from usvgnc.sim.scenario import Scenario
 from usvgnc.sim.simulate import build_sim, n_rows
 
@@ -37,9 +43,14 @@ __all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_
 @standalone_kernel
 def _run_one(sp, path, noise, st, n_steps, band, acc):
     """One vehicle for ``n_steps``, its records folded into ``acc``."""
-    for _ in range(n_steps):
-        st, rec = closed_loop_step(sp, path, noise, st)
-        acc = accumulate(acc, rec, band)
+    if sp.nav_mode == NAV_EKF:
+        for _ in range(n_steps):
+            st, rec = closed_loop_step(sp, path, noise, st)
+            acc = accumulate(acc, rec, band)
+    else:
+        for _ in range(n_steps):
+            st, rec = ideal_closed_loop_step(sp, path, st)
+            acc = accumulate(acc, rec, band)
     return acc
 
 
