@@ -607,8 +607,9 @@ def _discussion(rep: Reproduction) -> str:
         "not published in the paper; ours are a plausible set (docs/charlie-model.md), "
         "not the identified one"
         + (", with the overrides listed above" if rep.overrides else
-           ", and the default set is not fitted to these trials (docs/calibration.md "
-           "fits a few parameters to Tables I-III)")
+           "; three of its parameters (yaw-rate limit, yaw loop bandwidth, surge "
+           "inertia) are fitted to Tables I-III, the straight-line trials only "
+           "(docs/calibration.md), so the generic-path numbers are a prediction")
         + ". The sea trials had wind, GPS noise and latency, Kalman filters in the loop "
         "and an operator; the simulation has "
         + ("none of these." if rep.navigation == "ideal" else
@@ -665,7 +666,8 @@ def render_report(rep: Reproduction) -> str:
         + ("Charlie parameter set: the defaults (docs/charlie-model.md) with "
            + ", ".join(f"`{k} = {v}`" for k, v in rep.overrides.items())
            if rep.overrides else
-           "default Charlie parameter set (docs/charlie-model.md)")
+           "default (calibrated) Charlie parameter set (docs/charlie-model.md, "
+           "docs/calibration.md)")
         + "; paper gains k1 = 0.2, "
         "k2 = 1.0, k_phi = 0.3, u = 1 m/s, U_min = 0.6 m/s, preview horizon 15 m. Cells "
         "read `ours (paper)`; `–` is not measured or not given. The paper's numbers are "
