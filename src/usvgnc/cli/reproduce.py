@@ -34,8 +34,9 @@ def reproduce(
     = DEFAULT_NAVIGATION,
     seed: Annotated[int, typer.Option(help="Base seed of the runs.", min=0)] = 1,
     calibrated: Annotated[bool, typer.Option(
-        help="Use the parameter set fitted to Tables I-III (usvgnc/data/"
-             "charlie_calibrated.toml, docs/calibration.md) instead of the defaults.")]
+        help="Apply the set in usvgnc/data/charlie_calibrated.toml (written by "
+             "scripts/calibrate.py) as overrides; the shipped defaults are that set, so "
+             "this matters after a new calibration not yet adopted.")]
     = False,
 ) -> None:
     """Reproduce the paper's Section 5 in simulation: report.md, tables/ and figures/."""

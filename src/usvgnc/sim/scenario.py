@@ -169,7 +169,7 @@ class ControlSection(_Section):
     zeta_u: float = Field(1.0, gt=0)
     omega_r: float = Field(0.2, gt=0, description="yaw-rate loop natural frequency (rad/s)")
     zeta_r: float = Field(0.9, gt=0)
-    yaw_rate_limit_deg_s: float = Field(6.207, gt=0, le=90, description="|r*| limit")
+    yaw_rate_limit_deg_s: float = Field(6.20713, gt=0, le=90, description="|r*| limit")
 
 
 class GpsOutage(_Section):

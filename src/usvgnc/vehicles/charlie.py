@@ -112,7 +112,7 @@ class VehicleState(NamedTuple):
 
 
 CHARLIE_DEFAULT = CharlieParams(
-    m_u=7.063,
+    m_u=7.062698,
     k_u=-0.2,
     k_uu=-0.8,
     k_nndd=-0.5,
