@@ -15,8 +15,10 @@ Per step of ``dt``:
 4. actuator limits (rudder angle and rate, propeller range);
 5. RK4 integration of eqs. 1, 5, 6 over ``dt`` with the actuators held.
 
-The single-vehicle simulator (:mod:`usvgnc.sim.simulate`) and any batched runner call the
-same :func:`closed_loop_step`.
+The single-vehicle simulator (:mod:`usvgnc.sim.simulate`) and the batched runner
+(:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step`, or its
+ideal-navigation twin :func:`ideal_closed_loop_step`; both are navigation followed by the
+one :func:`_after_navigation` (steps 2-5).
 """
 
 import math
