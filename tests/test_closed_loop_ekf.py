@@ -61,3 +61,12 @@ def test_same_seed_same_result_bit_for_bit():
     for name in ("x", "y", "x_hat", "psi_hat", "y1", "delta"):
         assert np.array_equal(a[name], b[name])
     assert not np.array_equal(a["x_hat"], c["x_hat"])
+
+
+def test_filter_tuning_keys_reach_the_filter():
+    kw = {"path": LINE, "navigation": {"mode": "ekf"}, "simulation": {"duration": 60.0}}
+    base = run(**kw)
+    tuned = run(**{**kw, "navigation": {"mode": "ekf", "filter": {"q_pos": 1e-1}}})
+    same = run(**{**kw, "navigation": {"mode": "ekf", "filter": {"q_pos": 1e-3}}})
+    assert np.array_equal(base["x_hat"], same["x_hat"])  # the documented default
+    assert np.max(np.abs(tuned["x_hat"] - base["x_hat"])) > 0.1

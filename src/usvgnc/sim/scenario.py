@@ -185,6 +185,17 @@ class GpsOutage(_Section):
         return self
 
 
+class FilterSection(_Section):
+    """``[navigation.filter]``: EKF tuning (defaults in ``docs/navigation.md``)."""
+
+    q_pos: float = Field(1e-3, gt=0, description="position disturbance (m^2/s)")
+    q_psi: float = Field(1e-6, gt=0, description="heading disturbance (rad^2/s)")
+    q_u: float = Field(1e-3, gt=0, description="eq. 5 model error (m^2/s^3)")
+    q_r: float = Field(1e-4, gt=0, description="eq. 6 model error (rad^2/s^3)")
+    q_current: float = Field(1e-6, gt=0, description="current random walk (m^2/s^3)")
+    gate_prob: float = Field(0.999, gt=0, lt=1, description="chi-square gate probability")
+
+
 class NavigationSection(_Section):
     """``[navigation]``: ``ideal`` feeds the true state to guidance and control; ``ekf``
     the estimate of the extended Kalman filter from simulated GPS, compass and gyro."""
@@ -205,6 +216,7 @@ class NavigationSection(_Section):
     degraded_action: Literal["hold", "stop"] = Field(
         "hold", description="hold: slow down and hold heading; stop: propellers off")
     degraded_speed: float = Field(0.6, gt=0, description="surge while holding (m/s)")
+    filter: FilterSection = FilterSection()
 
 
 class MissionSection(_Section):

@@ -120,7 +120,8 @@ def navigation_setup(sc: Scenario, vp: CharlieParams):
         compass_bias_rad=math.radians(nv.compass_bias_deg), gyro_rate_hz=nv.gyro_rate_hz,
         gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s))
     dt = sc.simulation.dt
-    nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors)
+    nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors,
+                                 **nv.filter.model_dump())
     steps = n_rows(sc) if nv.mode == "ekf" else 0
     rng = np.random.default_rng(np.random.SeedSequence(sc.simulation.seed))
     noise = draw_sensor_noise(nav_params.sensors, steps, dt, rng,
