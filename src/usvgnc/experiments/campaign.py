@@ -85,9 +85,10 @@ __all__ = [
 ]
 
 CAMPAIGN_FORMAT = "usvgnc-campaign/1"
-NOMINAL_STEPS_PER_S = 1.0e6
+NOMINAL_STEPS_PER_S = 3.0e6
 """Vehicle-steps per second of the batched closed loop on one core, used to size chunks
-(measured about 1e6 with :func:`usvgnc.experiments.batch.run_batch` on one thread)."""
+(measured about 3e6 with :func:`usvgnc.experiments.batch.run_batch` on one thread, ideal
+navigation; the EKF is slower, so its chunks take longer)."""
 TARGET_CHUNK_S = 1.0
 """Wanted compute time of one chunk (s): big enough to hide scheduling costs."""
 MAX_CHUNK_RUNS = 10_000
