@@ -25,7 +25,7 @@ from usvgnc.metrics.basic import (
     initial_accumulator,
     metrics_from_accumulator,
 )
-from usvgnc.paths.core import PathArrays
+from usvgnc.paths.core import Path, PathArrays
 from usvgnc.sim.kernel import (
     COLUMNS,
     NAV_EKF,
@@ -33,7 +33,7 @@ from usvgnc.sim.kernel import (
     ideal_closed_loop_step,
     run_closed_loop,
 )
-from usvgnc.sim.scenario import Scenario
+from usvgnc.sim.scenario import Scenario, build_path
 from usvgnc.sim.simulate import build_sim, n_rows
 
 __all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_kernel",
@@ -105,14 +105,15 @@ def build_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -
     path_index = np.empty(len(scenarios), dtype=np.int64)
     n_steps = np.empty(len(scenarios), dtype=np.int64)
     dts = np.empty(len(scenarios))
-    seen: dict[str, int] = {}
+    built: dict[str, tuple[int, Path]] = {}
     for i, sc in enumerate(scenarios):
-        sp, path, st, noise = build_sim(sc, base_dir)
         key = sc.path.model_dump_json()
-        if key not in seen:
-            seen[key] = len(paths)
+        if key not in built:
+            path = build_path(sc.path, base_dir)
+            built[key] = (len(paths), path)
             paths.append(path.arrays)
-        path_index[i] = seen[key]
+        path_index[i], path = built[key]
+        sp, _, st, noise = build_sim(sc, base_dir, path=path)
         params.append(sp)
         noises.append(noise)
         states.append(st)

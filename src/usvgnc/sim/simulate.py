@@ -129,9 +129,15 @@ def navigation_setup(sc: Scenario, vp: CharlieParams):
     return nav_params, noise
 
 
-def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scenario>"):
-    """Build ``(SimParams, Path, SimState, SensorNoise)`` from a validated scenario."""
-    path = build_path(sc.path, base_dir, source)
+def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scenario>",
+              path: Path | None = None):
+    """Build ``(SimParams, Path, SimState, SensorNoise)`` from a validated scenario.
+
+    ``path``: the scenario's path when the caller has already built it (a batch shares one
+    path between the runs that have the same ``[path]`` section).
+    """
+    if path is None:
+        path = build_path(sc.path, base_dir, source)
     vp = vehicle_params(sc)
     g = sc.guidance
     gains = LapierreGains(g.k1, g.k2, g.k_phi, math.radians(g.psi_a_deg), g.use_current)
