@@ -143,3 +143,37 @@ def test_tree_holds_the_max_of_each_subtree():
     a = Path(s, s, 0 * s, 0 * s, c).arrays
     assert a.tree[1] == np.max(np.abs(c))
     assert np.all(a.tree[a.leaf0 : a.leaf0 + s.size] == np.abs(c))
+
+
+@settings(max_examples=40, deadline=None)
+@given(sa=st.floats(0.0, 99.9), h=st.floats(0.0, 30.0), seed=st.integers(0, 10_000),
+       direction=st.sampled_from([1, -1]))
+def test_tabulated_preview_bounds_the_exact_one_within_a_segment(sa, h, seed, direction):
+    from usvgnc.paths.core import locate, tabulated_max_abs_curvature
+
+    rng = np.random.default_rng(seed)
+    s = np.cumsum(np.concatenate([[0.0], rng.uniform(0.2, 3.0, 60)]))
+    s *= 100.0 / s[-1]
+    c = rng.normal(0.0, 0.05, s.size)
+    p = Path(s, s, np.zeros_like(s), np.zeros_like(s), c)
+    arrays = p.with_preview(h)
+    sg = sa if direction > 0 else p.length - sa
+    seg = locate(arrays.s, sg, 0)
+    bound = tabulated_max_abs_curvature(arrays, seg, direction)
+    exact = p.max_curvature(sa, sa + h, direction)
+    seg_len = arrays.s[seg + 1] - arrays.s[seg]
+    assert bound >= exact - 1e-15  # conservative
+    # and never more than what one segment of extra preview, on either side, could add
+    wider = p.max_curvature(max(sa - seg_len, 0.0), sa + h + seg_len, direction)
+    assert bound <= wider + 1e-15
+
+
+def test_preview_tables_at_the_samples_are_exact():
+    s = np.arange(0.0, 101.0)
+    c = np.zeros_like(s)
+    c[40] = 0.05
+    arrays = Path(s, s, 0 * s, 0 * s, c).with_preview(15.0)
+    assert arrays.preview_fwd[25] == 0.05 and arrays.preview_fwd[24] == 0.0
+    assert arrays.preview_bwd[55] == 0.05 and arrays.preview_bwd[56] == 0.0
+    with pytest.raises(PathError, match="preview horizon must be >= 0"):
+        Path(s, s, 0 * s, 0 * s, c).with_preview(-1.0)

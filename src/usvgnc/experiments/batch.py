@@ -34,7 +34,7 @@ from usvgnc.sim.kernel import (
     run_closed_loop,
 )
 from usvgnc.sim.scenario import Scenario, build_path
-from usvgnc.sim.simulate import build_sim, n_rows
+from usvgnc.sim.simulate import build_sim, n_rows, path_arrays_for
 
 __all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_kernel",
            "run_built_batch"]
@@ -100,19 +100,24 @@ class BatchInput:
 
 
 def build_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -> BatchInput:
-    """Build every vehicle; identical ``[path]`` sections share one path."""
+    """Build every vehicle; runs with identical ``[path]`` sections (and preview horizon)
+    share one path."""
     params, paths, noises, states = List(), List(), List(), List()
     path_index = np.empty(len(scenarios), dtype=np.int64)
     n_steps = np.empty(len(scenarios), dtype=np.int64)
     dts = np.empty(len(scenarios))
-    built: dict[str, tuple[int, Path]] = {}
+    built: dict[str, Path] = {}
+    arrays: dict[tuple[str, float | None], int] = {}
     for i, sc in enumerate(scenarios):
         key = sc.path.model_dump_json()
         if key not in built:
-            path = build_path(sc.path, base_dir)
-            built[key] = (len(paths), path)
-            paths.append(path.arrays)
-        path_index[i], path = built[key]
+            built[key] = build_path(sc.path, base_dir)
+        path = built[key]
+        variant = (key, sc.speed.horizon if sc.speed.adaptation else None)
+        if variant not in arrays:
+            arrays[variant] = len(paths)
+            paths.append(path_arrays_for(sc, path))
+        path_index[i] = arrays[variant]
         sp, _, st, noise = build_sim(sc, base_dir, path=path)
         params.append(sp)
         noises.append(noise)

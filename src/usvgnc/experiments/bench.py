@@ -16,7 +16,7 @@ from usvgnc.experiments.batch import build_batch, run_built_batch
 from usvgnc.paths.core import Path
 from usvgnc.sim.kernel import allocate_record, run_closed_loop
 from usvgnc.sim.scenario import parse_scenario
-from usvgnc.sim.simulate import build_sim
+from usvgnc.sim.simulate import build_sim, path_arrays_for
 
 __all__ = ["run_benchmarks"]
 
@@ -47,10 +47,12 @@ def _best_of(fn, repeats: int) -> float:
 
 def single_steps_per_s(repeats: int = 5) -> float:
     """The plain single-vehicle simulator (compiled loop writing every record)."""
-    sp, path, st, noise = build_sim(_scenario(1))
+    sc = _scenario(1)
+    sp, path, st, noise = build_sim(sc)
+    arrays = path_arrays_for(sc, path)
     out = allocate_record(round(_DURATION_S / _DT) + 1)
-    run_closed_loop(sp, path.arrays, noise, st, out)  # compile / warm
-    return out.shape[0] / _best_of(lambda: run_closed_loop(sp, path.arrays, noise, st, out),
+    run_closed_loop(sp, arrays, noise, st, out)  # compile / warm
+    return out.shape[0] / _best_of(lambda: run_closed_loop(sp, arrays, noise, st, out),
                                    repeats)
 
 

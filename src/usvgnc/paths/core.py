@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel
+from usvgnc._jit import kernel, standalone_kernel
 from usvgnc.errors import PathError
 from usvgnc.geo.angles import wrap_angle
 
@@ -39,6 +39,7 @@ __all__ = [
     "max_abs_curvature",
     "path_point",
     "project_point",
+    "tabulated_max_abs_curvature",
 ]
 
 _MIN_SEGMENT_M = 1e-9
@@ -59,6 +60,12 @@ class PathArrays(NamedTuple):
     leaf0: int
     length: float
     closed: bool
+    preview_h: float
+    """Horizon (m) of the tabulated preview below; NaN when not tabulated."""
+    preview_fwd: np.ndarray
+    """``max |c|`` over the geometric window ``[s_i, s_i + h]`` of each sample."""
+    preview_bwd: np.ndarray
+    """``max |c|`` over ``[s_i - h, s_i]`` (the forward window of the reverse traversal)."""
 
 
 class PathPoint(NamedTuple):
@@ -171,6 +178,36 @@ def max_abs_curvature(path, sigma_a, sigma_b, direction, hint_a, hint_b):
 
 
 @kernel
+def tabulated_max_abs_curvature(path, segment, direction):
+    """Upper bound of ``max |c_c|`` over the preview window of a target in ``segment``.
+
+    With the per-sample tables of :meth:`Path.with_preview` (exact maxima over the windows
+    that start at each sample), the window that starts anywhere in ``[s_i, s_{i+1}]`` lies
+    inside the union of the windows of samples ``i`` and ``i+1`` (and a window shorter than
+    the segment sees only its linear interpolation, bounded by the two samples): so
+    ``max(table[i], table[i+1])`` bounds the exact value, which it exceeds by at most what
+    one segment length of extra preview adds. O(1) per step.
+    """
+    table = path.preview_fwd if direction > 0 else path.preview_bwd
+    return max(table[segment], table[segment + 1])
+
+
+@standalone_kernel
+def _preview_tables(path, h, fwd, bwd):
+    n = path.s.shape[0]
+    L = path.length
+    ia = 0
+    ib = 0
+    for i in range(n):
+        fwd[i], ia, ib = max_abs_curvature(path, path.s[i], path.s[i] + h, 1, ia, ib)
+    ia = 0
+    ib = 0
+    for i in range(n):
+        sigma = L - path.s[i]
+        bwd[i], ia, ib = max_abs_curvature(path, sigma, sigma + h, -1, ia, ib)
+
+
+@kernel
 def project_point(path, px, py):
     """Geometric abscissa of the point of the path closest to ``(px, py)``.
 
@@ -191,6 +228,9 @@ def project_point(path, px, py):
             best_d2 = d2
             best_s = path.s[i] + w * (path.s[i + 1] - path.s[i])
     return best_s
+
+
+_NO_TABLE = np.zeros(0)
 
 
 def _build_tree(abs_c: np.ndarray) -> tuple[np.ndarray, int]:
@@ -257,7 +297,8 @@ class Path:
         psi = np.unwrap(psi)
         closed = bool(math.hypot(x[-1] - x[0], y[-1] - y[0]) < 1e-6 * max(1.0, s[-1]))
         tree, leaf0 = _build_tree(np.abs(c))
-        self.arrays = PathArrays(s, x, y, psi, c, dc, tree, leaf0, float(s[-1]), closed)
+        self.arrays = PathArrays(s, x, y, psi, c, dc, tree, leaf0, float(s[-1]), closed,
+                                 math.nan, _NO_TABLE, _NO_TABLE)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -296,6 +337,22 @@ class Path:
         psi[:-1] = chord - half_arc
         psi[-1] = chord[-1] + np.arcsin(np.clip(c[-1] * L[-1] / 2.0, -1.0, 1.0))
         return cls(s, p[:, 0], p[:, 1], psi, c)
+
+    def with_preview(self, horizon_m: float) -> PathArrays:
+        """The arrays with the per-sample preview tables for ``horizon_m`` (m): what the
+        speed policy reads in O(1) per step (:func:`tabulated_max_abs_curvature`).
+
+        Built once per (path, horizon) in O(N log w); the exact query
+        :meth:`max_curvature` stays the reference.
+        """
+        h = float(horizon_m)
+        if not h >= 0.0:
+            raise PathError(f"path: preview horizon must be >= 0, got {horizon_m}")
+        n = self.n_samples
+        fwd = np.empty(n)
+        bwd = np.empty(n)
+        _preview_tables(self.arrays, h, fwd, bwd)
+        return self.arrays._replace(preview_h=h, preview_fwd=fwd, preview_bwd=bwd)
 
     # ------------------------------------------------------------------ properties
     @property

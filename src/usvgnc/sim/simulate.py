@@ -48,7 +48,7 @@ from usvgnc.vehicles.charlie import (
     steady_n_for_surge,
 )
 
-__all__ = ["SimResult", "build_sim", "n_rows", "navigation_setup", "simulate"]
+__all__ = ["SimResult", "build_sim", "n_rows", "navigation_setup", "path_arrays_for", "simulate"]
 
 _END_CODES = {"stop": END_STOP, "circle": END_CIRCLE, "reverse": END_REVERSE, "loop": END_LOOP}
 
@@ -99,6 +99,12 @@ def controller_params(sc: Scenario, vp: CharlieParams) -> ControllerParams:
         delta_max=vp.delta_max, n_min=vp.n_min, n_max=vp.n_max,
         r_ref_max=math.radians(c.yaw_rate_limit_deg_s),
     )
+
+
+def path_arrays_for(sc: Scenario, path: Path):
+    """The kernel arrays of ``path`` for this scenario: with the preview tables of its
+    horizon when speed adaptation is on (O(1) preview per step), plain otherwise."""
+    return path.with_preview(sc.speed.horizon) if sc.speed.adaptation else path.arrays
 
 
 def n_rows(sc: Scenario) -> int:
@@ -183,6 +189,6 @@ def simulate(sc: Scenario, base_dir: FsPath | None = None,
     """Run one scenario; rows at ``t = 0, dt, ..., duration``."""
     sp, path, st, noise = build_sim(sc, base_dir, source)
     out = allocate_record(n_rows(sc))
-    run_closed_loop(sp, path.arrays, noise, st, out)
+    run_closed_loop(sp, path_arrays_for(sc, path), noise, st, out)
     columns = {name: out[:, j].copy() for j, name in enumerate(COLUMNS)}
     return SimResult(columns, path, sc, sp)
