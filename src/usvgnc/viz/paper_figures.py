@@ -29,6 +29,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from usvgnc.paths.core import Path
+from usvgnc.viz.runplot import N_PANELS, has_estimate, plot_time_series
 
 __all__ = [
     "fig7_approach_uturn",
@@ -39,12 +40,6 @@ __all__ = [
 ]
 
 Columns = Mapping[str, np.ndarray]
-
-
-def _estimated(columns: Columns, name: str) -> bool:
-    """The run has an estimate of ``name`` that differs from the true value (EKF)."""
-    est = columns.get(f"{name}_hat")
-    return est is not None and not np.array_equal(est, columns[name])
 
 
 def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
@@ -142,7 +137,7 @@ def fig_paths(panels: Sequence[tuple[str, Columns, Path]], suptitle: str = "") -
     for ax, (title, cols, path) in zip(axes.flat, panels, strict=True):
         _path_xy(ax, path)
         ax.plot(cols["y"], cols["x"], "C0", lw=1.0, label="vehicle (true)")
-        if _estimated(cols, "x"):
+        if has_estimate(cols, "x"):
             ax.plot(cols["y_hat"], cols["x_hat"], "C1", lw=0.7, alpha=0.8,
                     label="vehicle (estimated)")
         ax.plot(cols["y"][0], cols["x"][0], "C0o", ms=4)
@@ -163,31 +158,8 @@ def fig_time_series(columns: Columns, title: str = "") -> Figure:
     yaw-rate limit for the controller. Estimates (``u_hat``, ``psi_hat``, ``r_hat``) are
     added where present.
     """
-    t = columns["t"]
-    deg = np.degrees
-    series = [
-        ("y1 (m)", [(columns["y1"], "y1")]),
-        ("surge (m/s)", [(columns["u_ref"], "u*"), (columns["u"], "u")]
-         + ([(columns["u_hat"], "u est.")] if _estimated(columns, "u") else [])),
-        ("psi (deg)", [(deg(np.unwrap(columns["psi"])), "psi")]
-         + ([(deg(np.unwrap(columns["psi_hat"])), "psi est.")]
-            if _estimated(columns, "psi") else [])),
-        ("yaw rate (deg/s)", [(deg(columns["r_ref"]), "r* (guidance)")]
-         + ([(deg(columns["r_cmd"]), "r* (limited)")] if "r_cmd" in columns else [])
-         + [(deg(columns["r"]), "r")]
-         + ([(deg(columns["r_hat"]), "r est.")] if _estimated(columns, "r") else [])),
-        ("delta (deg)", [(deg(columns["delta"]), "delta")]),
-    ]
-    fig, axes = plt.subplots(len(series), 1, figsize=(10, 9), sharex=True,
-                             layout="constrained")
-    for ax, (ylabel, lines) in zip(axes, series, strict=True):
-        for k, (values, label) in enumerate(lines):
-            ax.plot(t, values, f"C{k}", lw=0.9, label=label)
-        ax.set_ylabel(ylabel, fontsize=9)
-        ax.grid(True, lw=0.3)
-        if len(lines) > 1:
-            ax.legend(loc="upper right", fontsize=7)
-    axes[-1].set_xlabel("t (s)")
+    fig, axes = plt.subplots(N_PANELS, 1, figsize=(10, 9), sharex=True, layout="constrained")
+    plot_time_series(axes, columns)
     if title:
         axes[0].set_title(title, fontsize=10)
     return fig
