@@ -18,7 +18,7 @@ import numpy as np
 from numba import prange
 from numba.typed import List
 
-from usvgnc._jit import parallel_kernel, standalone_kernel
+from usvgnc._jit import borrowing_kernel, parallel_kernel, standalone_kernel
 from usvgnc.metrics.basic import (
     CONVERGED_Y1_M,
     accumulate,
@@ -43,14 +43,20 @@ __all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_
 @standalone_kernel
 def _run_one(sp, path, noise, st, n_steps, band, acc):
     """One vehicle for ``n_steps``, its records folded into ``acc``."""
-    if sp.nav_mode == NAV_EKF:
-        for _ in range(n_steps):
-            st, rec = closed_loop_step(sp, path, noise, st)
-            acc = accumulate(acc, rec, band)
-    else:
-        for _ in range(n_steps):
-            st, rec = ideal_closed_loop_step(sp, path, st)
-            acc = accumulate(acc, rec, band)
+    if sp.nav_mode != NAV_EKF:
+        return _run_ideal(sp, path, st, n_steps, band, acc)
+    for _ in range(n_steps):
+        st, rec = closed_loop_step(sp, path, noise, st)
+        acc = accumulate(acc, rec, band)
+    return acc
+
+
+@borrowing_kernel
+def _run_ideal(sp, path, st, n_steps, band, acc):
+    """:func:`_run_one` with ideal navigation (no reference counting)."""
+    for _ in range(n_steps):
+        st, rec = ideal_closed_loop_step(sp, path, st)
+        acc = accumulate(acc, rec, band)
     return acc
 
 

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import kernel, standalone_kernel
+from usvgnc._jit import borrowing_kernel, kernel, standalone_kernel
 from usvgnc.control.dynamic import surge_control, yaw_rate_control
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.mission import guidance_step
@@ -230,21 +230,23 @@ def _gps_age(sp, nav_state):
 
 @standalone_kernel
 def run_closed_loop(sp, path, noise, st, out):
-    """Run ``out.shape[0]`` steps from ``st``, writing one record per row of ``out``.
-
-    Returns the final state.
-    """
+    """Run ``out.shape[0]`` steps from ``st``, writing one record per row of ``out``."""
     if sp.nav_mode == NAV_EKF:
         for k in range(out.shape[0]):
             st, rec = closed_loop_step(sp, path, noise, st)
             for j in range(len(rec)):
                 out[k, j] = rec[j]
     else:
-        for k in range(out.shape[0]):
-            st, rec = ideal_closed_loop_step(sp, path, st)
-            for j in range(len(rec)):
-                out[k, j] = rec[j]
-    return st
+        _record_ideal(sp, path, st, out)
+
+
+@borrowing_kernel
+def _record_ideal(sp, path, st, out):
+    """:func:`run_closed_loop` with ideal navigation (no reference counting)."""
+    for k in range(out.shape[0]):
+        st, rec = ideal_closed_loop_step(sp, path, st)
+        for j in range(len(rec)):
+            out[k, j] = rec[j]
 
 
 def empty_errors() -> GuidanceErrors:
