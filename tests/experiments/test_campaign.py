@@ -80,18 +80,18 @@ def read_runs(out: Path) -> pd.DataFrame:
 
 @pytest.fixture
 def counting(monkeypatch):
-    """Count run_batch calls (one per chunk with the local engine); optionally fail."""
+    """Count batch runs (one per chunk); optionally fail as if interrupted."""
     calls = []
     state = {"fail_at": None}
-    real = batch.run_batch
+    real = batch.accumulate_batch
 
-    def run_batch(scenarios, *args, **kwargs):
+    def accumulate_batch(built, *args, **kwargs):
         if state["fail_at"] is not None and len(calls) == state["fail_at"]:
             raise KeyboardInterrupt
-        calls.append(len(scenarios))
-        return real(scenarios, *args, **kwargs)
+        calls.append(len(built))
+        return real(built, *args, **kwargs)
 
-    monkeypatch.setattr(batch, "run_batch", run_batch)
+    monkeypatch.setattr(batch, "accumulate_batch", accumulate_batch)
     return calls, state
 
 
@@ -442,18 +442,18 @@ def _kill_worker_on_first_chunk(marker: str) -> None:
     """Installed in every worker: the first chunk anywhere kills its worker process."""
     from usvgnc.experiments import batch as worker_batch
 
-    real = worker_batch.run_batch
+    real = worker_batch.accumulate_batch
 
-    def run_batch(scenarios, *args, **kwargs):
+    def accumulate_batch(built, *args, **kwargs):
         try:
             fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
-            return real(scenarios, *args, **kwargs)
+            return real(built, *args, **kwargs)
         os.write(fd, str(os.getpid()).encode())
         os.close(fd)
         os._exit(1)
 
-    worker_batch.run_batch = run_batch
+    worker_batch.accumulate_batch = accumulate_batch
 
 
 @pytest.mark.slow

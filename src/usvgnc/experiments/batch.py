@@ -5,20 +5,28 @@ same :func:`usvgnc.sim.kernel.closed_loop_step` as the single-vehicle simulator 
 its records into the run metrics on the fly (:func:`usvgnc.metrics.basic.accumulate`), so
 no trajectory is kept unless asked for. Vehicles are independent: the result of one never
 depends on the others or on the number of threads.
+
+Inputs travel as rows (:mod:`usvgnc._rows`): the parameter and state records of the
+ideal-navigation vehicles are rows of two float64 matrices, rebuilt inside the compiled
+loop around one template (their navigation filter records are unused, so one template's
+arrays serve them all). EKF vehicles own arrays (sensor noise, covariance), so theirs
+travel as typed lists. Accumulated metrics come back as rows too. The compiled loops
+release the GIL and run on a pool of Python threads, blocks of vehicles at a time.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
-from contextlib import contextmanager
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path as FsPath
 
 import numba
 import numpy as np
-from numba import prange
 from numba.typed import List
 
-from usvgnc._jit import borrowing_kernel, parallel_kernel, standalone_kernel
+from usvgnc._jit import borrowing_kernel, standalone_kernel
+from usvgnc._rows import leaf_count, load_row, record_from_row, row_of, store_row
 from usvgnc.metrics.basic import (
     CONVERGED_Y1_M,
     accumulate,
@@ -29,6 +37,7 @@ from usvgnc.paths.core import Path, PathArrays
 from usvgnc.sim.kernel import (
     COLUMNS,
     NAV_EKF,
+    NAV_IDEAL,
     closed_loop_step,
     ideal_closed_loop_step,
     run_closed_loop,
@@ -36,8 +45,8 @@ from usvgnc.sim.kernel import (
 from usvgnc.sim.scenario import Scenario, build_path
 from usvgnc.sim.simulate import build_sim, n_rows, path_arrays_for
 
-__all__ = ["BatchInput", "build_batch", "record_batch", "run_batch", "run_batch_kernel",
-           "run_built_batch"]
+__all__ = ["BatchInput", "accumulate_batch", "batch_metrics", "build_batch", "record_batch",
+           "run_batch", "run_built_batch"]
 
 
 @standalone_kernel
@@ -60,60 +69,108 @@ def _run_ideal(sp, path, st, n_steps, band, acc):
     return acc
 
 
-@parallel_kernel
-def run_batch_kernel(params, worker_paths, path_index, noises, states, n_steps, band, accs):
-    """Run vehicle ``i`` for ``n_steps[i]`` steps on its path; ``accs[i]`` gets its metrics.
-
-    The vehicles are split into ``len(worker_paths)`` contiguous chunks run in parallel;
-    chunk ``w`` reads its own copy ``worker_paths[w]`` of the paths, because reference
-    counting on arrays shared between threads serialises them on one cache line.
-    """
-    n = len(states)
-    n_workers = len(worker_paths)
-    for w in prange(n_workers):
-        paths = worker_paths[np.int64(w)]
-        for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
-            accs[i] = _run_one(params[i], paths[path_index[i]], noises[i], states[i],
-                               n_steps[i], band, accs[i])
+@standalone_kernel
+def _run_rows(lo, hi, rows, param_rows, state_rows, template, paths, path_index, n_steps,
+              band, acc_rows):
+    """Ideal-navigation vehicles ``rows[lo:hi]``: vehicle ``rows[j]`` has parameters
+    ``param_rows[j]`` and initial state ``state_rows[j]``, rows of ``template = (SimParams,
+    SimState, SensorNoise)``; its accumulated metrics go to ``acc_rows[rows[j]]``."""
+    for j in range(lo, hi):
+        i = rows[j]
+        acc = _run_ideal(load_row(param_rows[j], template[0]), paths[path_index[i]],
+                         load_row(state_rows[j], template[1]), n_steps[i], band,
+                         initial_accumulator())
+        store_row(acc, acc_rows[i])
 
 
-@parallel_kernel
-def record_batch_kernel(params, worker_paths, path_index, noises, states, out):
-    """Like :func:`run_batch_kernel` but keeps every record: ``out[i, k]`` is step k of
-    vehicle i (all vehicles run ``out.shape[1]`` steps)."""
-    n = len(states)
-    n_workers = len(worker_paths)
-    for w in prange(n_workers):
-        paths = worker_paths[np.int64(w)]
-        for i in range(np.int64(w) * n // n_workers, (np.int64(w) + 1) * n // n_workers):
-            run_closed_loop(params[i], paths[path_index[i]], noises[i], states[i], out[i])
+@standalone_kernel
+def _run_lists(lo, hi, rows, params, noises, states, paths, path_index, n_steps, band,
+               acc_rows):
+    """EKF vehicles: like :func:`_run_rows` with the records in typed lists."""
+    for j in range(lo, hi):
+        i = rows[j]
+        acc = _run_one(params[j], paths[path_index[i]], noises[j], states[j], n_steps[i],
+                       band, initial_accumulator())
+        store_row(acc, acc_rows[i])
+
+
+@standalone_kernel
+def _record_rows(lo, hi, rows, param_rows, state_rows, template, paths, path_index, out):
+    """Like :func:`_run_rows` but keeps every record: ``out[rows[j], k]`` is step k of that
+    vehicle (all vehicles run ``out.shape[1]`` steps)."""
+    for j in range(lo, hi):
+        i = rows[j]
+        run_closed_loop(load_row(param_rows[j], template[0]), paths[path_index[i]],
+                        template[2], load_row(state_rows[j], template[1]), out[i])
+
+
+@standalone_kernel
+def _record_lists(lo, hi, rows, params, noises, states, paths, path_index, out):
+    """Like :func:`_record_rows` for the EKF vehicles (typed lists)."""
+    for j in range(lo, hi):
+        i = rows[j]
+        run_closed_loop(params[j], paths[path_index[i]], noises[j], states[j], out[i])
 
 
 class BatchInput:
-    """Typed inputs of :func:`run_batch_kernel`, built once from scenarios."""
+    """Inputs of the batch kernels, built once from scenarios (see the module docstring).
 
-    def __init__(self, params, paths, path_index, noises, states, n_steps, dts):
-        self.params = params
-        self.noises = noises
+    ``ideal`` / ``ekf`` are the vehicle indices of each group; ``param_rows``,
+    ``state_rows`` the rows of the ideal group and ``template`` their ``(SimParams,
+    SimState, SensorNoise)`` template (None without ideal vehicles); ``ekf_params``,
+    ``ekf_noises``, ``ekf_states`` the records of the EKF group; ``paths`` the distinct
+    paths (a tuple), ``path_index[i]`` the one of vehicle ``i``; ``n_steps[i]``, ``dts[i]``
+    its steps and step (s).
+    """
+
+    def __init__(self, ideal, param_rows, state_rows, template, ekf, ekf_params, ekf_noises,
+                 ekf_states, paths, path_index, n_steps, dts):
+        self.ideal = ideal
+        self.param_rows = param_rows
+        self.state_rows = state_rows
+        self.template = template
+        self.ekf = ekf
+        self.ekf_params = ekf_params
+        self.ekf_noises = ekf_noises
+        self.ekf_states = ekf_states
         self.paths = paths
         self.path_index = path_index
-        self.states = states
         self.n_steps = n_steps
         self.dts = dts
 
     def __len__(self) -> int:
-        return len(self.states)
+        return int(self.n_steps.size)
+
+    def take(self, indices) -> BatchInput:
+        """The batch of vehicles ``indices`` (in that order, repeats allowed)."""
+        indices = np.asarray(indices, dtype=np.int64)
+        position = np.full(len(self), -1, dtype=np.int64)
+        position[self.ideal] = np.arange(self.ideal.size)
+        ideal_pos = position[indices]
+        is_ideal = ideal_pos >= 0
+        position[:] = -1
+        position[self.ekf] = np.arange(self.ekf.size)
+        ekf_pos = position[indices[~is_ideal]].tolist()
+        return BatchInput(
+            np.flatnonzero(is_ideal), self.param_rows[ideal_pos[is_ideal]],
+            self.state_rows[ideal_pos[is_ideal]], self.template, np.flatnonzero(~is_ideal),
+            [self.ekf_params[k] for k in ekf_pos], [self.ekf_noises[k] for k in ekf_pos],
+            [self.ekf_states[k] for k in ekf_pos], self.paths, self.path_index[indices],
+            self.n_steps[indices], self.dts[indices])
 
 
 def build_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -> BatchInput:
     """Build every vehicle; runs with identical ``[path]`` sections (and preview horizon)
     share one path."""
-    params, paths, noises, states = List(), List(), List(), List()
-    path_index = np.empty(len(scenarios), dtype=np.int64)
-    n_steps = np.empty(len(scenarios), dtype=np.int64)
-    dts = np.empty(len(scenarios))
+    n = len(scenarios)
+    paths = []
+    path_index = np.empty(n, dtype=np.int64)
+    n_steps = np.empty(n, dtype=np.int64)
+    dts = np.empty(n)
     built: dict[str, Path] = {}
     arrays: dict[tuple[str, float | None], int] = {}
+    ideal, param_rows, state_rows, template = [], [], [], None
+    ekf, ekf_params, ekf_noises, ekf_states = [], [], [], []
     for i, sc in enumerate(scenarios):
         key = sc.path.model_dump_json()
         if key not in built:
@@ -125,12 +182,26 @@ def build_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None) -
             paths.append(path_arrays_for(sc, path))
         path_index[i] = arrays[variant]
         sp, _, st, noise = build_sim(sc, base_dir, path=path)
-        params.append(sp)
-        noises.append(noise)
-        states.append(st)
+        if sp.nav_mode == NAV_IDEAL:
+            template = template or (sp, st, noise)
+            ideal.append(i)
+            param_rows.append(row_of(sp))
+            state_rows.append(row_of(st))
+        else:
+            ekf.append(i)
+            ekf_params.append(sp)
+            ekf_noises.append(noise)
+            ekf_states.append(st)
         n_steps[i] = n_rows(sc)
         dts[i] = sc.simulation.dt
-    return BatchInput(params, paths, path_index, noises, states, n_steps, dts)
+    return BatchInput(np.array(ideal, dtype=np.int64), _matrix(param_rows),
+                      _matrix(state_rows), template, np.array(ekf, dtype=np.int64),
+                      ekf_params, ekf_noises, ekf_states, tuple(paths), path_index, n_steps,
+                      dts)
+
+
+def _matrix(rows: list[list[float]]) -> np.ndarray:
+    return np.array(rows, dtype=np.float64) if rows else np.empty((0, 0))
 
 
 def run_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
@@ -138,12 +209,45 @@ def run_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
     """Simulate every scenario in one parallel call; return their metrics in order.
 
     The metrics equal :func:`usvgnc.metrics.run_metrics` of the single-vehicle run.
-    ``threads`` limits numba's thread pool (default: all cores).
+    ``threads`` limits the threads (default: numba's thread count, all cores).
     """
     if not scenarios:
         return []
     batch = build_batch(scenarios, base_dir)
     return run_built_batch(batch, threads, band_m)
+
+
+def run_built_batch(batch: BatchInput, threads: int | None = None,
+                    band_m: float = CONVERGED_Y1_M) -> list[dict]:
+    """Run a batch built by :func:`build_batch`; return the metrics of every vehicle."""
+    return batch_metrics(batch, accumulate_batch(batch, threads, band_m), band_m)
+
+
+def accumulate_batch(batch: BatchInput, threads: int | None = None,
+                     band_m: float = CONVERGED_Y1_M) -> np.ndarray:
+    """Run a batch; return the accumulators (:class:`~usvgnc.metrics.basic.RunAccumulator`)
+    of its vehicles as rows. Releases the GIL while the vehicles run."""
+    acc_rows = np.empty((len(batch), leaf_count(initial_accumulator())))
+    band = float(band_m)
+    n_threads = _thread_count(threads, len(batch))
+    if batch.ideal.size:
+        _in_threads(n_threads, batch.ideal.size, lambda lo, hi, paths: _run_rows(
+            lo, hi, batch.ideal, batch.param_rows, batch.state_rows, batch.template,
+            paths, batch.path_index, batch.n_steps, band, acc_rows), batch.paths, False)
+    if batch.ekf.size:
+        params, noises, states = _typed_ekf(batch)
+        _in_threads(n_threads, batch.ekf.size, lambda lo, hi, paths: _run_lists(
+            lo, hi, batch.ekf, params, noises, states, paths, batch.path_index,
+            batch.n_steps, band, acc_rows), batch.paths, True)
+    return acc_rows
+
+
+def batch_metrics(batch: BatchInput, acc_rows: np.ndarray,
+                  band_m: float = CONVERGED_Y1_M) -> list[dict]:
+    """The metrics of every vehicle from the rows of :func:`accumulate_batch`."""
+    acc0 = initial_accumulator()
+    return [metrics_from_accumulator(record_from_row(row, acc0), float(dt), band_m)
+            for row, dt in zip(acc_rows, batch.dts, strict=True)]
 
 
 def record_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
@@ -155,10 +259,20 @@ def record_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
         raise ValueError("record_batch: all scenarios need the same duration and dt")
     out = np.empty((len(batch), int(batch.n_steps[0]), len(COLUMNS)))
     n_threads = _thread_count(threads, len(batch))
-    with _threads(n_threads):
-        record_batch_kernel(batch.params, _worker_paths(batch, n_threads), batch.path_index,
-                            batch.noises, batch.states, out)
+    if batch.ideal.size:
+        _in_threads(n_threads, batch.ideal.size, lambda lo, hi, paths: _record_rows(
+            lo, hi, batch.ideal, batch.param_rows, batch.state_rows, batch.template,
+            paths, batch.path_index, out), batch.paths, False)
+    if batch.ekf.size:
+        params, noises, states = _typed_ekf(batch)
+        _in_threads(n_threads, batch.ekf.size, lambda lo, hi, paths: _record_lists(
+            lo, hi, batch.ekf, params, noises, states, paths, batch.path_index, out),
+            batch.paths, True)
     return out
+
+
+def _typed_ekf(batch: BatchInput) -> tuple[List, List, List]:
+    return List(batch.ekf_params), List(batch.ekf_noises), List(batch.ekf_states)
 
 
 def _thread_count(threads: int | None, n_vehicles: int) -> int:
@@ -166,32 +280,35 @@ def _thread_count(threads: int | None, n_vehicles: int) -> int:
     return max(1, min(n, numba.config.NUMBA_NUM_THREADS, n_vehicles))
 
 
-@contextmanager
-def _threads(n: int):
-    previous = numba.get_num_threads()
-    numba.set_num_threads(n)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(previous)
+BLOCKS_PER_THREAD = 4
+"""Vehicles are handed out in ``BLOCKS_PER_THREAD * threads`` contiguous blocks, taken by
+whichever thread is free: runs of unequal cost still keep every thread busy."""
 
 
-def _worker_paths(batch: BatchInput, n_threads: int) -> List:
-    return List([_copy_paths(batch.paths) for _ in range(n_threads)])
+def _in_threads(n_threads: int, n: int, work, paths: tuple, private_paths: bool) -> None:
+    """Run ``work(lo, hi, paths)`` over ``[0, n)`` in blocks on ``n_threads`` threads.
+
+    The kernels release the GIL. ``private_paths``: give each thread its own copy of the
+    paths, for kernels that reference-count them at every step (the EKF loop): counts on
+    arrays shared between threads serialise them on one cache line.
+    """
+    n_blocks = min(n, BLOCKS_PER_THREAD * n_threads) if n_threads > 1 else 1
+    bounds = [(b * n // n_blocks, (b + 1) * n // n_blocks) for b in range(n_blocks)]
+    if n_threads == 1:
+        work(0, n, paths)
+        return
+    local = threading.local()
+
+    def block(lo_hi):
+        if not hasattr(local, "paths"):
+            local.paths = _copy_paths(paths) if private_paths else paths
+        work(*lo_hi, local.paths)
+
+    with ThreadPoolExecutor(max_workers=n_threads) as pool:
+        for future in [pool.submit(block, b) for b in bounds]:
+            future.result()
 
 
-def _copy_paths(paths) -> List:
-    return List([PathArrays(*(a.copy() if isinstance(a, np.ndarray) else a for a in p))
-                 for p in paths])
-
-
-def run_built_batch(batch: BatchInput, threads: int | None = None,
-                    band_m: float = CONVERGED_Y1_M) -> list[dict]:
-    """Run a batch built by :func:`build_batch`."""
-    accs = List([initial_accumulator() for _ in range(len(batch))])
-    n_threads = _thread_count(threads, len(batch))
-    with _threads(n_threads):
-        run_batch_kernel(batch.params, _worker_paths(batch, n_threads), batch.path_index,
-                         batch.noises, batch.states, batch.n_steps, float(band_m), accs)
-    return [metrics_from_accumulator(a, float(dt), band_m)
-            for a, dt in zip(accs, batch.dts, strict=True)]
+def _copy_paths(paths: tuple) -> tuple:
+    return tuple(PathArrays(*(a.copy() if isinstance(a, np.ndarray) else a for a in p))
+                 for p in paths)

@@ -58,36 +58,11 @@ def single_steps_per_s(repeats: int = 5) -> float:
 
 def batch_steps_per_s(n_vehicles: int, threads: int | None, repeats: int = 3) -> float:
     """Batched closed loop, metrics folded online, on ``threads`` threads."""
-    batch = build_batch([_scenario(i) for i in range(min(n_vehicles, 64))])
-    reps = -(-n_vehicles // len(batch))
-    for name in ("params", "noises", "states"):
-        items = list(getattr(batch, name))
-        typed = type(getattr(batch, name))()
-        for _ in range(reps):
-            for item in items:
-                typed.append(item)
-        setattr(batch, name, typed)
-    batch.path_index = np.tile(batch.path_index, reps)
-    batch.n_steps = np.tile(batch.n_steps, reps)
-    batch.dts = np.tile(batch.dts, reps)
-    run_built_batch(_trim(batch, 2), threads)  # compile / warm
+    distinct = build_batch([_scenario(i) for i in range(min(n_vehicles, 64))])
+    batch = distinct.take(np.arange(n_vehicles) % len(distinct))
+    run_built_batch(distinct.take([0, 1]), threads)  # compile / warm
     steps = float(np.sum(batch.n_steps))
     return steps / _best_of(lambda: run_built_batch(batch, threads), repeats)
-
-
-def _trim(batch, n):
-    from copy import copy
-
-    from numba.typed import List
-
-    small = copy(batch)
-    small.params = List(list(batch.params)[:n])
-    small.noises = List(list(batch.noises)[:n])
-    small.states = List(list(batch.states)[:n])
-    small.path_index = batch.path_index[:n]
-    small.n_steps = batch.n_steps[:n]
-    small.dts = batch.dts[:n]
-    return small
 
 
 def _wavy_path(n_points: int, spacing_m: float = 5.0) -> Path:

@@ -24,6 +24,7 @@ import signal
 import threading
 import uuid
 from collections.abc import Iterable, Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any, Protocol
@@ -40,8 +41,10 @@ __all__ = [
     "Engine",
     "LocalEngine",
     "RayEngine",
+    "chunk_metrics",
     "default_workers",
     "make_engine",
+    "prepare_chunk",
     "run_chunk",
     "with_overrides",
 ]
@@ -112,19 +115,31 @@ class ChunkTask:
         return with_overrides(self.base, over)
 
 
+def prepare_chunk(task: ChunkTask) -> batch.BatchInput:
+    """Validate the scenarios of a chunk and build their batch (Python work, holds the
+    GIL)."""
+    scenarios = [parse_scenario(task.scenario_data(i), task.source) for i in range(len(task))]
+    base_dir = FsPath(task.base_dir) if task.base_dir is not None else None
+    return batch.build_batch(scenarios, base_dir)
+
+
+def chunk_metrics(task: ChunkTask, built: batch.BatchInput, acc_rows) -> list[dict]:
+    """The metrics of a chunk from its accumulators, one dict per run, in run order."""
+    metrics = batch.batch_metrics(built, acc_rows)
+    if len(metrics) != len(task):
+        raise RuntimeError(f"the batch returned {len(metrics)} records for "
+                           f"{len(task)} scenarios")
+    return metrics
+
+
 def run_chunk(task: ChunkTask) -> list[dict]:
-    """Build the scenarios of a chunk and simulate them through :func:`batch.run_batch`.
+    """Build the scenarios of a chunk and simulate them through :mod:`batch`.
 
     Returns one metrics dict per run, in run order. Runs on workers: it only needs
     ``usvgnc`` importable there.
     """
-    scenarios = [parse_scenario(task.scenario_data(i), task.source) for i in range(len(task))]
-    base_dir = FsPath(task.base_dir) if task.base_dir is not None else None
-    metrics = batch.run_batch(scenarios, base_dir)
-    if len(metrics) != len(scenarios):
-        raise RuntimeError(f"run_batch returned {len(metrics)} records for "
-                           f"{len(scenarios)} scenarios")
-    return [dict(m) for m in metrics]
+    built = prepare_chunk(task)
+    return chunk_metrics(task, built, batch.accumulate_batch(built))
 
 
 def dask_setup(worker) -> None:
@@ -157,7 +172,9 @@ class Engine(Protocol):
 
 
 class LocalEngine:
-    """In this process, one chunk after the other."""
+    """In this process, chunk after chunk, pipelined: while the compiled batch of one chunk
+    runs (on every core, without the GIL), the next chunk is built and the previous one's
+    metrics are assembled in Python."""
 
     name = "local"
 
@@ -168,8 +185,20 @@ class LocalEngine:
         return None
 
     def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, list[dict]]]:
-        for task in tasks:
-            yield task.index, run_chunk(task)
+        # At most one chunk in flight: chunk k+1 is built while chunk k runs, chunk k's
+        # metrics are assembled (and written by the driver) while chunk k+1 runs.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="usvgnc-batch") as pool:
+            running = None
+            for task in tasks:
+                built = prepare_chunk(task)
+                finished = None
+                if running is not None:
+                    finished = (*running[:2], running[2].result())
+                running = (task, built, pool.submit(batch.accumulate_batch, built))
+                if finished is not None:
+                    yield finished[0].index, chunk_metrics(*finished)
+            if running is not None:
+                yield running[0].index, chunk_metrics(*running[:2], running[2].result())
 
 
 class DaskEngine:

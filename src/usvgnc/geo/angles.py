@@ -9,7 +9,7 @@ import math
 
 from usvgnc._jit import kernel
 
-__all__ = ["angle_diff", "deg", "rad", "wrap_angle"]
+__all__ = ["angle_diff", "deg", "rad", "rotate", "wrap_angle"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -34,6 +34,30 @@ def wrap_angle(a):
 def angle_diff(a, b):
     """Smallest signed difference ``a - b`` wrapped to (-pi, pi]."""
     return wrap_angle(a - b)
+
+
+_SMALL_ANGLE = 0.1
+"""Below this |increment| (rad), :func:`rotate` uses the Taylor series of cos and sin."""
+
+
+@kernel
+def rotate(cos0, sin0, a):
+    """``(cos(t0 + a), sin(t0 + a))`` from ``cos t0``, ``sin t0`` and an increment ``a``.
+
+    For ``|a| <= 0.1`` rad the increment's cosine and sine come from their Taylor series
+    to the a^8 and a^9 terms: the first omitted terms (a^10/10!, a^11/11!) are below
+    3e-17, under the rounding of a double, so this is exact to rounding at a fraction of
+    the cost of two transcendental calls. Larger increments call cos and sin.
+    """
+    if abs(a) > _SMALL_ANGLE:
+        ca = math.cos(a)
+        sa = math.sin(a)
+    else:
+        a2 = a * a
+        ca = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0 - a2 * (1.0 / 720.0 - a2 / 40320.0)))
+        sa = a * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0
+                                                                   - a2 / 362880.0))))
+    return cos0 * ca - sin0 * sa, sin0 * ca + cos0 * sa
 
 
 def deg(a_rad: float) -> float:

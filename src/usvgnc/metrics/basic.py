@@ -74,8 +74,9 @@ class RunAccumulator(NamedTuple):
     t_first_degraded: float
 
 
-def initial_accumulator() -> RunAccumulator:
-    """Accumulator before the first record."""
+@kernel
+def initial_accumulator():
+    """Accumulator before the first record (a :class:`RunAccumulator`)."""
     nan = math.nan
     return RunAccumulator(0, nan, nan, True, nan, 0.0, True, nan, 0.0, 0.0, 0, 0.0, 0.0,
                           0.0, 0.0, nan, nan, 0.0, 0, nan)

@@ -211,7 +211,7 @@ class NavigationSection(_Section):
     compass_bias_deg: float = Field(0.0, ge=-45, le=45)
     gyro_rate_hz: float = Field(10.0, ge=0, le=1000)
     gyro_sigma_deg_s: float = Field(0.2, ge=0, le=45)
-    gps_outage: list[GpsOutage] = Field(default_factory=list)
+    gps_outage: tuple[GpsOutage, ...] = ()
     gps_timeout_s: float = Field(10.0, gt=0, description="no fix for this long: safe action")
     degraded_action: Literal["hold", "stop"] = Field(
         "hold", description="hold: slow down and hold heading; stop: propellers off")

@@ -7,6 +7,7 @@ named columns.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
@@ -40,7 +41,7 @@ from usvgnc.sim.kernel import (
     empty_errors,
     run_closed_loop,
 )
-from usvgnc.sim.scenario import Scenario, build_path
+from usvgnc.sim.scenario import NavigationSection, Scenario, build_path
 from usvgnc.vehicles.charlie import (
     CHARLIE_DEFAULT,
     CharlieParams,
@@ -115,9 +116,23 @@ def n_rows(sc: Scenario) -> int:
 def navigation_setup(sc: Scenario, vp: CharlieParams):
     """``(NavParams, SensorNoise)`` of a scenario; the noise is drawn from ``simulation.seed``.
 
-    With ideal navigation the noise arrays are empty (nothing is sensed).
+    With ideal navigation the noise arrays are empty (nothing is sensed) and the seed plays
+    no part: the pair is then shared between scenarios with equal navigation settings,
+    step and vehicle (a campaign builds thousands of them).
     """
-    nv = sc.navigation
+    dt = sc.simulation.dt
+    if sc.navigation.mode == "ekf":
+        return _navigation_setup(sc.navigation, dt, vp, n_rows(sc), sc.simulation.seed)
+    return _ideal_navigation_setup(sc.navigation, dt, vp)
+
+
+@functools.lru_cache(maxsize=64)
+def _ideal_navigation_setup(nv: NavigationSection, dt: float, vp: CharlieParams):
+    return _navigation_setup(nv, dt, vp, 0, 0)
+
+
+def _navigation_setup(nv: NavigationSection, dt: float, vp: CharlieParams, steps: int,
+                      seed: int):
     sensors = SensorParams(
         gps_rate_hz=nv.gps_rate_hz, gps_sigma_m=nv.gps_sigma_m,
         gps_latency_s=nv.gps_latency_s, gps_outlier_prob=nv.gps_outlier_prob,
@@ -125,11 +140,9 @@ def navigation_setup(sc: Scenario, vp: CharlieParams):
         compass_sigma_rad=math.radians(nv.compass_sigma_deg),
         compass_bias_rad=math.radians(nv.compass_bias_deg), gyro_rate_hz=nv.gyro_rate_hz,
         gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s))
-    dt = sc.simulation.dt
     nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors,
                                  **nv.filter.model_dump())
-    steps = n_rows(sc) if nv.mode == "ekf" else 0
-    rng = np.random.default_rng(np.random.SeedSequence(sc.simulation.seed))
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
     noise = draw_sensor_noise(nav_params.sensors, steps, dt, rng,
                               [(o.start, o.end) for o in nv.gps_outage])
     return nav_params, noise

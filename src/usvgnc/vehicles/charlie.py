@@ -29,7 +29,7 @@ import math
 from typing import NamedTuple
 
 from usvgnc._jit import kernel
-from usvgnc.geo.angles import wrap_angle
+from usvgnc.geo.angles import rotate, wrap_angle
 
 __all__ = [
     "CHARLIE_DEFAULT",
@@ -138,7 +138,8 @@ def surge_acceleration(p, u, n, delta):
     model inside a filter): the one place eq. 5 is written.
     """
     n2 = n * n
-    return (p.k_u * u + p.k_uu * u * u + p.k_nndd * n2 * delta * delta + n2) / p.m_u
+    # times the reciprocal: the division is then loop-invariant and leaves the step
+    return (p.k_u * u + p.k_uu * u * u + p.k_nndd * n2 * delta * delta + n2) * (1.0 / p.m_u)
 
 
 @kernel
@@ -155,7 +156,7 @@ def yaw_acceleration(p, r, n, delta):
     written.
     """
     n2 = n * n
-    return (p.k_r * r + p.k_rr * r * abs(r) + p.k_n * n2 + n2 * delta) / p.I_r
+    return (p.k_r * r + p.k_rr * r * abs(r) + p.k_n * n2 + n2 * delta) * (1.0 / p.I_r)
 
 
 @kernel
@@ -170,27 +171,43 @@ def charlie_derivatives(p, psi, u, v, r, n, delta, current_n, current_e):
 
     Returns ``(x', y', psi', u', v', r')`` in SI units.
     """
-    c = math.cos(psi)
-    s = math.sin(psi)
+    return _derivatives(p, math.cos(psi), math.sin(psi), u, v, r, n, delta, current_n,
+                        current_e)
+
+
+@kernel
+def _derivatives(p, cos_psi, sin_psi, u, v, r, n, delta, current_n, current_e):
+    """:func:`charlie_derivatives` with the heading given by its cosine and sine."""
     du = surge_acceleration(p, u, n, delta)
     dr = yaw_acceleration(p, r, n, delta)
-    dv = (-p.k_v * u * r - v) / p.tau_v if p.sway else 0.0
-    return u * c - v * s + current_n, u * s + v * c + current_e, r, du, dv, dr
+    dv = (-p.k_v * u * r - v) * (1.0 / p.tau_v) if p.sway else 0.0
+    return (u * cos_psi - v * sin_psi + current_n, u * sin_psi + v * cos_psi + current_e, r,
+            du, dv, dr)
 
 
 @kernel
 def charlie_rk4_step(p, st, current_n, current_e, dt):
-    """Advance the rigid-body state by ``dt`` (s) with classical RK4, actuators held."""
+    """Advance the rigid-body state by ``dt`` (s) with classical RK4, actuators held.
+
+    The stage headings ``psi + a`` enter only through their cosine and sine, obtained by
+    rotating those of ``psi`` (:func:`~usvgnc.geo.angles.rotate`, exact to rounding for
+    the small stage increments): one transcendental pair per step instead of four.
+    """
     n = st.n
     d = st.delta
-    k1 = charlie_derivatives(p, st.psi, st.u, st.v, st.r, n, d, current_n, current_e)
+    c0 = math.cos(st.psi)
+    s0 = math.sin(st.psi)
+    k1 = _derivatives(p, c0, s0, st.u, st.v, st.r, n, d, current_n, current_e)
     h = 0.5 * dt
-    k2 = charlie_derivatives(p, st.psi + h * k1[2], st.u + h * k1[3], st.v + h * k1[4],
-                             st.r + h * k1[5], n, d, current_n, current_e)
-    k3 = charlie_derivatives(p, st.psi + h * k2[2], st.u + h * k2[3], st.v + h * k2[4],
-                             st.r + h * k2[5], n, d, current_n, current_e)
-    k4 = charlie_derivatives(p, st.psi + dt * k3[2], st.u + dt * k3[3], st.v + dt * k3[4],
-                             st.r + dt * k3[5], n, d, current_n, current_e)
+    c2, s2 = rotate(c0, s0, h * k1[2])
+    k2 = _derivatives(p, c2, s2, st.u + h * k1[3], st.v + h * k1[4], st.r + h * k1[5], n,
+                      d, current_n, current_e)
+    c3, s3 = rotate(c0, s0, h * k2[2])
+    k3 = _derivatives(p, c3, s3, st.u + h * k2[3], st.v + h * k2[4], st.r + h * k2[5], n,
+                      d, current_n, current_e)
+    c4, s4 = rotate(c0, s0, dt * k3[2])
+    k4 = _derivatives(p, c4, s4, st.u + dt * k3[3], st.v + dt * k3[4], st.r + dt * k3[5],
+                      n, d, current_n, current_e)
     w = dt / 6.0
     return VehicleState(
         st.x + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
