@@ -407,10 +407,10 @@ def test_refuses_a_directory_of_another_campaign(tmp_path):
 def test_store_rejects_foreign_chunk_file(tmp_path):
     a = load_campaign(write(tmp_path))
     store = CampaignStore.open(tmp_path / "x", a, chunk_size=5)
-    store.write_chunk(0, [{"m": 1.0}] * 5)
+    store.write_chunk(0, {"m": [1.0] * 5})
     assert store.is_done(0) and not store.is_done(1)
     with pytest.raises(Exception, match="5 runs"):
-        store.write_chunk(1, [{"m": 1.0}] * 4)
+        store.write_chunk(1, {"m": [1.0] * 4})
     b = load_campaign(write(tmp_path, CAMPAIGN.replace("seed = 7", "seed = 9")))
     other = CampaignStore.open(tmp_path / "y", b, chunk_size=5)
     os.replace(store.chunk_file(0), other.chunk_file(0))

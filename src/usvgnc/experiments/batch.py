@@ -26,20 +26,22 @@ import numpy as np
 from numba.typed import List
 
 from usvgnc._jit import borrowing_kernel, standalone_kernel
-from usvgnc._rows import leaf_count, load_row, record_from_row, row_of, store_row
+from usvgnc._rows import leaf_count, load_row, row_of, store_row
 from usvgnc.metrics.basic import (
     CONVERGED_Y1_M,
     accumulate,
     initial_accumulator,
-    metrics_from_accumulator,
+    metrics_records,
+    metrics_table,
 )
 from usvgnc.paths.core import Path, PathArrays
 from usvgnc.sim.kernel import (
     COLUMNS,
     NAV_EKF,
     NAV_IDEAL,
+    after_navigation,
     closed_loop_step,
-    ideal_closed_loop_step,
+    ideal_navigation,
     run_closed_loop,
 )
 from usvgnc.sim.scenario import Scenario, build_path
@@ -64,7 +66,8 @@ def _run_one(sp, path, noise, st, n_steps, band, acc):
 def _run_ideal(sp, path, st, n_steps, band, acc):
     """:func:`_run_one` with ideal navigation (no reference counting)."""
     for _ in range(n_steps):
-        st, rec = ideal_closed_loop_step(sp, path, st)
+        truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+        st, rec = after_navigation(sp, path, st, st.nav, truth, truth)
         acc = accumulate(acc, rec, band)
     return acc
 
@@ -245,9 +248,7 @@ def accumulate_batch(batch: BatchInput, threads: int | None = None,
 def batch_metrics(batch: BatchInput, acc_rows: np.ndarray,
                   band_m: float = CONVERGED_Y1_M) -> list[dict]:
     """The metrics of every vehicle from the rows of :func:`accumulate_batch`."""
-    acc0 = initial_accumulator()
-    return [metrics_from_accumulator(record_from_row(row, acc0), float(dt), band_m)
-            for row, dt in zip(acc_rows, batch.dts, strict=True)]
+    return metrics_records(metrics_table(acc_rows, batch.dts, band_m))
 
 
 def record_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
@@ -280,9 +281,10 @@ def _thread_count(threads: int | None, n_vehicles: int) -> int:
     return max(1, min(n, numba.config.NUMBA_NUM_THREADS, n_vehicles))
 
 
-BLOCKS_PER_THREAD = 4
-"""Vehicles are handed out in ``BLOCKS_PER_THREAD * threads`` contiguous blocks, taken by
-whichever thread is free: runs of unequal cost still keep every thread busy."""
+BLOCK_VEHICLES = 32
+"""Vehicles are handed out in contiguous blocks of about this many (at least 4 blocks per
+thread), taken by whichever thread is free: runs of unequal cost, or a core lent to other
+work for a while, still leave no thread idle for long at the end of a batch."""
 
 
 def _in_threads(n_threads: int, n: int, work, paths: tuple, private_paths: bool) -> None:
@@ -292,7 +294,7 @@ def _in_threads(n_threads: int, n: int, work, paths: tuple, private_paths: bool)
     paths, for kernels that reference-count them at every step (the EKF loop): counts on
     arrays shared between threads serialise them on one cache line.
     """
-    n_blocks = min(n, BLOCKS_PER_THREAD * n_threads) if n_threads > 1 else 1
+    n_blocks = min(n, max(4 * n_threads, -(-n // BLOCK_VEHICLES))) if n_threads > 1 else 1
     bounds = [(b * n // n_blocks, (b + 1) * n // n_blocks) for b in range(n_blocks)]
     if n_threads == 1:
         work(0, n, paths)

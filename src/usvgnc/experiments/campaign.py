@@ -85,9 +85,9 @@ __all__ = [
 ]
 
 CAMPAIGN_FORMAT = "usvgnc-campaign/1"
-NOMINAL_STEPS_PER_S = 3.0e6
+NOMINAL_STEPS_PER_S = 6.0e6
 """Vehicle-steps per second of the batched closed loop on one core, used to size chunks
-(measured about 3e6 with :func:`usvgnc.experiments.batch.run_batch` on one thread, ideal
+(measured about 6e6 with :func:`usvgnc.experiments.batch.run_batch` on one thread, ideal
 navigation; the EKF is slower, so its chunks take longer)."""
 TARGET_CHUNK_S = 1.0
 """Wanted compute time of one chunk (s): big enough to hide scheduling costs."""
@@ -259,6 +259,15 @@ def _arrow_column(values: list, kind: str | None = None) -> pa.Array:
     elif kind == "float":
         values = [None if v is None else float(v) for v in values]
     return pa.array(values, type=_ARROW[kind])
+
+
+def _metric_column(values) -> pa.Array:
+    """A metric column: numbers as float64 (int64 if all integral), NaN/None as null."""
+    if isinstance(values, np.ndarray) and values.dtype.kind in "iub":
+        return pa.array(values.astype(np.int64))
+    if isinstance(values, np.ndarray) and values.dtype.kind == "f":
+        return pa.array(values, type=pa.float64(), from_pandas=True)
+    return _arrow_column(list(values))
 
 
 @dataclass(frozen=True)
@@ -575,20 +584,21 @@ class CampaignStore:
         """Chunks still to compute, in order."""
         return [i for i in range(self.n_chunks) if not self.is_done(i)]
 
-    def write_chunk(self, index: int, metrics: list[dict]) -> FsPath:
-        """Write the results of chunk ``index`` (atomically: temp file + rename)."""
+    def write_chunk(self, index: int, metrics: Mapping[str, Any]) -> FsPath:
+        """Write the results of chunk ``index`` (atomically: temp file + rename).
+
+        ``metrics``: one column per metric (a sequence with a value per run, NaN or None
+        where missing, which is stored as null).
+        """
         start, stop = self.bounds(index)
-        if len(metrics) != stop - start:
-            raise CampaignRunError(f"chunk {index}: {len(metrics)} results for "
-                                   f"{stop - start} runs")
         cols = self.campaign.sweep_columns(start, stop)
-        names: dict[str, None] = {}
-        for m in metrics:
-            names.update(dict.fromkeys(m))
-        for name in names:
+        for name, values in metrics.items():
+            if len(values) != stop - start:
+                raise CampaignRunError(f"chunk {index}: {len(values)} values of {name} for "
+                                       f"{stop - start} runs")
             if name in cols:
                 raise CampaignRunError(f"metric {name!r} clashes with a run column")
-            cols[name] = _arrow_column([m.get(name) for m in metrics])
+            cols[name] = _metric_column(values)
         table = pa.table(cols).replace_schema_metadata(self._metadata(index))
         file = self.chunk_file(index)
         _write_atomic(file, _parquet_bytes(table))

@@ -1,11 +1,12 @@
 """Execution engines of a Monte Carlo campaign: where the chunks of runs are computed.
 
 A campaign is cut into chunks (:class:`ChunkTask`); an engine computes chunks with
-:func:`run_chunk` and yields ``(chunk index, metrics)`` as they finish, in any order. The
+:func:`run_chunk` and yields ``(chunk index, metric columns)`` as they finish, in any order. The
 engine never writes results: the driver (:mod:`usvgnc.experiments.campaign`) does, once
 per chunk, which is what makes retries of lost work harmless (no duplicates).
 
-- :class:`LocalEngine`: in this process, chunk after chunk.
+- :class:`LocalEngine`: in this process, chunk after chunk (the next one is built while
+  one runs).
 - :class:`DaskEngine`: a ``distributed`` cluster (a :class:`~distributed.LocalCluster` of
   single-threaded worker processes, or an existing scheduler). Tasks lost with a dead
   worker are rescheduled by the scheduler; a chunk whose workers keep dying is resubmitted
@@ -31,6 +32,7 @@ from typing import Any, Protocol
 
 from usvgnc.errors import ConfigError, USVError
 from usvgnc.experiments import batch
+from usvgnc.metrics.basic import CONVERGED_Y1_M, metrics_table
 from usvgnc.sim.scenario import parse_scenario
 
 __all__ = [
@@ -123,19 +125,21 @@ def prepare_chunk(task: ChunkTask) -> batch.BatchInput:
     return batch.build_batch(scenarios, base_dir)
 
 
-def chunk_metrics(task: ChunkTask, built: batch.BatchInput, acc_rows) -> list[dict]:
-    """The metrics of a chunk from its accumulators, one dict per run, in run order."""
-    metrics = batch.batch_metrics(built, acc_rows)
-    if len(metrics) != len(task):
-        raise RuntimeError(f"the batch returned {len(metrics)} records for "
-                           f"{len(task)} scenarios")
-    return metrics
+def chunk_metrics(task: ChunkTask, built: batch.BatchInput, acc_rows) -> dict[str, Any]:
+    """The metrics of a chunk from its accumulators: one column (numpy array) per metric,
+    runs in order, NaN where a metric is missing."""
+    table = metrics_table(acc_rows, built.dts, CONVERGED_Y1_M)
+    for name, column in table.items():
+        if len(column) != len(task):
+            raise RuntimeError(f"the batch returned {len(column)} values of {name} for "
+                               f"{len(task)} scenarios")
+    return table
 
 
-def run_chunk(task: ChunkTask) -> list[dict]:
+def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """Build the scenarios of a chunk and simulate them through :mod:`batch`.
 
-    Returns one metrics dict per run, in run order. Runs on workers: it only needs
+    Returns the metric columns of :func:`chunk_metrics`. Runs on workers: it only needs
     ``usvgnc`` importable there.
     """
     built = prepare_chunk(task)
@@ -166,7 +170,7 @@ class Engine(Protocol):
 
     def __exit__(self, *exc) -> None: ...
 
-    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, list[dict]]]:
+    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, dict[str, Any]]]:
         """Yield ``(task.index, run_chunk(task))`` for every task, as chunks finish."""
         ...
 
@@ -184,9 +188,10 @@ class LocalEngine:
     def __exit__(self, *exc) -> None:
         return None
 
-    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, list[dict]]]:
+    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, dict[str, Any]]]:
         # At most one chunk in flight: chunk k+1 is built while chunk k runs, chunk k's
-        # metrics are assembled (and written by the driver) while chunk k+1 runs.
+        # metrics are assembled (and written by the driver) while chunk k+1 runs. The
+        # first chunk runs alone: it may compile the kernels, which needs the GIL.
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="usvgnc-batch") as pool:
             running = None
             for task in tasks:
@@ -195,7 +200,9 @@ class LocalEngine:
                 if running is not None:
                     finished = (*running[:2], running[2].result())
                 running = (task, built, pool.submit(batch.accumulate_batch, built))
-                if finished is not None:
+                if finished is None:
+                    running[2].result()
+                else:
                     yield finished[0].index, chunk_metrics(*finished)
             if running is not None:
                 yield running[0].index, chunk_metrics(*running[:2], running[2].result())
@@ -275,7 +282,7 @@ class DaskEngine:
             n = sum(self.client.nthreads().values())
         return 2 * max(n, 1) + 2
 
-    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, list[dict]]]:
+    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, dict[str, Any]]]:
         d = self._distributed
         client = self.client
         session = uuid.uuid4().hex[:8]
@@ -372,7 +379,7 @@ class RayEngine:
             self._ray.shutdown()
             self._started = False
 
-    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, list[dict]]]:
+    def run(self, tasks: Iterable[ChunkTask]) -> Iterator[tuple[int, dict[str, Any]]]:
         ray = self._ray
         options = {"num_cpus": 1, "max_retries": self.MAX_RETRIES}
         if not self._started:  # a cluster we did not start: set the task's environment

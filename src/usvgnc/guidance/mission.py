@@ -31,7 +31,7 @@ from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.lapierre import lapierre_law
 from usvgnc.guidance.speed import adapted_speed
 from usvgnc.guidance.types import GuidanceErrors
-from usvgnc.paths.core import max_abs_curvature, tabulated_max_abs_curvature
+from usvgnc.paths.core import exact_max_abs_curvature, tabulated_max_abs_curvature
 
 __all__ = [
     "END_CIRCLE",
@@ -195,7 +195,7 @@ def guidance_step(gains, speed, mission, st, nav, path, dt):
         if path.preview_h == speed.horizon:
             c_max = tabulated_max_abs_curvature(path, hint, st.direction)
         else:
-            c_max, hint_a, hint_b = max_abs_curvature(
+            c_max, hint_a, hint_b = exact_max_abs_curvature(
                 path, st.sigma, st.sigma + speed.horizon, st.direction, hint_a, hint_b)
     u_ref = adapted_speed(speed, r_ref, c_max)
     new = _advance_target(mission, path, st, st.sigma + s_dot * dt, hint, hint_a, hint_b)

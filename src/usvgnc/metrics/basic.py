@@ -43,7 +43,8 @@ from usvgnc.sim.kernel import (
 )
 
 __all__ = ["CONVERGED_Y1_M", "METRIC_KEYS", "RunAccumulator", "accumulate",
-           "initial_accumulator", "metrics_from_accumulator", "run_metrics"]
+           "initial_accumulator", "metrics_from_accumulator", "metrics_records",
+           "metrics_table", "run_metrics"]
 
 CONVERGED_Y1_M = 1.0
 """Default band for convergence: |y1| stays below this from the convergence instant on."""
@@ -139,10 +140,6 @@ def _accumulate_rows(a, data, band):
     return a
 
 
-def _none_if_nan(v: float) -> float | None:
-    return None if not math.isfinite(v) else float(v)
-
-
 METRIC_KEYS = (
     "duration_s", "max_abs_y1_m", "t_converged_s", "convergence_band_m",
     "max_abs_y1_after_convergence_m", "rms_y1_after_convergence_m", "mean_surge_m_s",
@@ -152,27 +149,53 @@ METRIC_KEYS = (
 """Keys of a metrics record, in order."""
 
 
+def metrics_table(acc_rows: np.ndarray, dts, band: float) -> dict[str, np.ndarray]:
+    """The metrics of many finished accumulators at once: one column per metric.
+
+    ``acc_rows[i]`` holds the fields of a :class:`RunAccumulator` in order (its row,
+    :mod:`usvgnc._rows`), ``dts[i]`` its step (s). A metric that does not exist for a run
+    (a run that never settles has no convergence time) is NaN; ``legs_started`` is int64.
+    This is the one definition of the metrics; :func:`metrics_from_accumulator` applies it
+    to one run.
+    """
+    acc_rows = np.asarray(acc_rows, dtype=float).reshape(-1, len(RunAccumulator._fields))
+    a = dict(zip(RunAccumulator._fields, acc_rows.T, strict=True))
+    dts = np.broadcast_to(np.asarray(dts, dtype=float), a["rows"].shape)
+    has_rows = a["rows"] > 0
+    converged = (a["conv_rows"] > 0) & (a["pending"] == 0.0)
+    n = np.maximum(a["rows"], 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms_conv = np.sqrt(a["conv_sum_sq"] / a["conv_rows"])
+    return {
+        "duration_s": np.where(has_rows, a["t_last"] - a["t_first"], 0.0),
+        "max_abs_y1_m": np.where(has_rows, a["max_abs_y1"], np.nan),
+        "t_converged_s": np.where(converged, a["t_converged"], np.nan),
+        "convergence_band_m": np.full(a["rows"].shape, float(band)),
+        "max_abs_y1_after_convergence_m": np.where(converged, a["conv_max"], np.nan),
+        "rms_y1_after_convergence_m": np.where(converged, rms_conv, np.nan),
+        "mean_surge_m_s": a["sum_u"] / n,
+        "mean_ground_speed_m_s": a["sum_ground_speed"] / n,
+        "distance_along_path_m": a["sum_abs_s_dot"] * dts,
+        "distance_over_ground_m": a["distance"].copy(),
+        "legs_started": a["legs"].astype(np.int64),
+        "ended_following_s": a["t_end_follow"].copy(),
+        "nav_degraded_s": a["degraded_rows"] * dts,
+        "nav_degraded_first_s": a["t_first_degraded"].copy(),
+    }
+
+
+def metrics_records(table: dict[str, np.ndarray]) -> list[dict]:
+    """The rows of a :func:`metrics_table` as JSON-ready dicts (NaN becomes None)."""
+    columns = {k: v.tolist() for k, v in table.items()}
+    n = len(next(iter(columns.values()), []))
+    return [{k: (None if isinstance(v[i], float) and not math.isfinite(v[i]) else v[i])
+             for k, v in columns.items()} for i in range(n)]
+
+
 def metrics_from_accumulator(a: RunAccumulator, dt: float, band: float) -> dict:
     """The JSON-ready metrics of a finished accumulator (NaN becomes None)."""
-    converged = a.conv_rows > 0 and not a.pending
-    n = max(a.rows, 1)
-    return {
-        "duration_s": float(a.t_last - a.t_first) if a.rows else 0.0,
-        "max_abs_y1_m": float(a.max_abs_y1) if a.rows else None,
-        "t_converged_s": _none_if_nan(a.t_converged) if converged else None,
-        "convergence_band_m": float(band),
-        "max_abs_y1_after_convergence_m": float(a.conv_max) if converged else None,
-        "rms_y1_after_convergence_m": math.sqrt(a.conv_sum_sq / a.conv_rows)
-        if converged else None,
-        "mean_surge_m_s": a.sum_u / n,
-        "mean_ground_speed_m_s": a.sum_ground_speed / n,
-        "distance_along_path_m": a.sum_abs_s_dot * dt,
-        "distance_over_ground_m": float(a.distance),
-        "legs_started": int(a.legs),
-        "ended_following_s": _none_if_nan(a.t_end_follow),
-        "nav_degraded_s": a.degraded_rows * dt,
-        "nav_degraded_first_s": _none_if_nan(a.t_first_degraded),
-    }
+    row = np.array([tuple(a)], dtype=float)
+    return metrics_records(metrics_table(row, dt, band))[0]
 
 
 def run_metrics(columns: dict[str, np.ndarray], band_m: float = CONVERGED_Y1_M) -> dict:

@@ -35,6 +35,7 @@ __all__ = [
     "Path",
     "PathArrays",
     "PathPoint",
+    "exact_max_abs_curvature",
     "locate",
     "max_abs_curvature",
     "path_point",
@@ -177,6 +178,14 @@ def max_abs_curvature(path, sigma_a, sigma_b, direction, hint_a, hint_b):
     return c_max, ib, ia
 
 
+@standalone_kernel
+def exact_max_abs_curvature(path, sigma_a, sigma_b, direction, hint_a, hint_b):
+    """:func:`max_abs_curvature` as a called function, not inlined: for per-step code that
+    normally reads the tabulated bound and needs the exact query only on paths without
+    tables (keeps it out of every closed loop's compile)."""
+    return max_abs_curvature(path, sigma_a, sigma_b, direction, hint_a, hint_b)
+
+
 @kernel
 def tabulated_max_abs_curvature(path, segment, direction):
     """Upper bound of ``max |c_c|`` over the preview window of a target in ``segment``.
@@ -195,16 +204,14 @@ def tabulated_max_abs_curvature(path, segment, direction):
 @standalone_kernel
 def _preview_tables(path, h, fwd, bwd):
     n = path.s.shape[0]
-    L = path.length
-    ia = 0
-    ib = 0
-    for i in range(n):
-        fwd[i], ia, ib = max_abs_curvature(path, path.s[i], path.s[i] + h, 1, ia, ib)
-    ia = 0
-    ib = 0
-    for i in range(n):
-        sigma = L - path.s[i]
-        bwd[i], ia, ib = max_abs_curvature(path, sigma, sigma + h, -1, ia, ib)
+    for k in range(2):  # one call site: forward windows, then backward ones
+        direction = 1 - 2 * k
+        table = fwd if direction > 0 else bwd
+        ia = 0
+        ib = 0
+        for i in range(n):
+            sigma = path.s[i] if direction > 0 else path.length - path.s[i]
+            table[i], ia, ib = max_abs_curvature(path, sigma, sigma + h, direction, ia, ib)
 
 
 @kernel

@@ -16,9 +16,15 @@ Per step of ``dt``:
 5. RK4 integration of eqs. 1, 5, 6 over ``dt`` with the actuators held.
 
 The single-vehicle simulator (:mod:`usvgnc.sim.simulate`) and the batched runner
-(:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step`, or its
-ideal-navigation twin :func:`ideal_closed_loop_step`; both are navigation followed by the
-one :func:`_after_navigation` (steps 2-5).
+(:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step` with the
+EKF; with ideal navigation, their loops run :func:`ideal_navigation` then
+:func:`after_navigation` (steps 2-5, the second half of :func:`closed_loop_step` too).
+
+Why the ideal loops write those two calls out rather than call a step function: a loop
+that never runs the EKF keeps its state in registers (1.4x faster per step), and every
+kernel is inlined into its caller at numba-IR level, where each level of nesting makes the
+compiler re-process everything below it: one level fewer cuts the first compile of a loop
+by a third.
 """
 
 import math
@@ -40,8 +46,8 @@ __all__ = [
     "NAV_IDEAL",
     "SimParams",
     "SimState",
+    "after_navigation",
     "closed_loop_step",
-    "ideal_closed_loop_step",
     "ideal_navigation",
     "run_closed_loop",
 ]
@@ -166,23 +172,17 @@ def closed_loop_step(sp, path, noise, st):
     """
     truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
     nav_state, nav = _navigate(sp, noise, st, truth)
-    return _after_navigation(sp, path, st, nav_state, nav, truth)
+    return after_navigation(sp, path, st, nav_state, nav, truth)
 
 
 @kernel
-def ideal_closed_loop_step(sp, path, st):
-    """:func:`closed_loop_step` for ``nav_mode = NAV_IDEAL`` only.
+def after_navigation(sp, path, st, nav_state, nav, truth):
+    """Guidance, safe action, controllers, actuators and dynamics of one step.
 
-    The same step without the filter's call in its body: a loop that never runs the EKF
-    keeps its state in registers (measured 1.4x faster per step).
+    ``nav_state``, ``nav``: the navigation state and solution of this step; ``truth``: the
+    true state as a navigation solution (:func:`ideal_navigation`), also ``nav`` with ideal
+    navigation. Returns ``(new_state, record)`` like :func:`closed_loop_step`.
     """
-    truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
-    return _after_navigation(sp, path, st, st.nav, truth, truth)
-
-
-@kernel
-def _after_navigation(sp, path, st, nav_state, nav, truth):
-    """Guidance, safe action, controllers, actuators and dynamics of one step."""
     gui = st.gui
     u_ref = st.u_ref
     r_ref = st.r_ref
@@ -244,7 +244,8 @@ def run_closed_loop(sp, path, noise, st, out):
 def _record_ideal(sp, path, st, out):
     """:func:`run_closed_loop` with ideal navigation (no reference counting)."""
     for k in range(out.shape[0]):
-        st, rec = ideal_closed_loop_step(sp, path, st)
+        truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+        st, rec = after_navigation(sp, path, st, st.nav, truth, truth)
         for j in range(len(rec)):
             out[k, j] = rec[j]
 
