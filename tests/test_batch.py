@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from usvgnc.experiments.batch import record_batch, run_batch
+from usvgnc.experiments.batch import build_batch, record_batch, run_batch, run_built_batch
 from usvgnc.metrics import run_metrics
 from usvgnc.sim.kernel import COLUMNS
 from usvgnc.sim.scenario import parse_scenario
@@ -58,3 +58,12 @@ def test_batch_is_deterministic_and_order_independent():
     b = run_batch(list(reversed(scs)))
     assert a == list(reversed(b))
     assert run_batch([]) == []
+
+
+def test_take_selects_and_repeats_vehicles_of_both_groups():
+    scs = scenarios(duration=120.0)  # the last case runs the EKF, the others do not
+    built = build_batch(scs)
+    assert built.ideal.size == 4 and built.ekf.size == 1
+    everyone = run_built_batch(built)
+    order = [4, 0, 4, 2]
+    assert run_built_batch(built.take(order), threads=2) == [everyone[i] for i in order]

@@ -8,7 +8,7 @@ from usvgnc.cli.main import app
 
 
 def test_bench_json_has_the_contract_keys():
-    res = CliRunner().invoke(app, ["bench", "--json", "--quick", "--vehicles", "4"])
+    res = CliRunner().invoke(app, ["bench", "--json", "--quick", "--vehicles", "1"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.output.strip().splitlines()[-1])
     for key in ("single_steps_per_s", "batch_1thread_steps_per_s",

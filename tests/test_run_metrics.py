@@ -5,6 +5,13 @@ import math
 import numpy as np
 
 from usvgnc.metrics import run_metrics
+from usvgnc.metrics.basic import (
+    _accumulate_rows,
+    initial_accumulator,
+    metrics_from_accumulator,
+    metrics_records,
+    metrics_table,
+)
 from usvgnc.sim.kernel import COLUMNS
 
 
@@ -50,3 +57,23 @@ def test_never_settles_and_end_action():
     assert m["t_converged_s"] is None and m["rms_y1_after_convergence_m"] is None
     assert m["max_abs_y1_m"] == 3.0  # only while following
     assert math.isclose(m["ended_following_s"], 8.0)
+
+
+def test_metrics_of_many_runs_at_once_equal_the_runs_one_by_one():
+    settled = columns(y1=0.1, u=1.0, U=1.0, s_dot=1.0)
+    y1 = np.full(101, 0.2)
+    y1[-1] = 3.0  # leaves the band on the last row: never settles
+    unsettled = columns(y1=y1)
+    data = [np.column_stack([c[k] for k in COLUMNS]) for c in (settled, unsettled)]
+    accs = [_accumulate_rows(initial_accumulator(), d, 1.0) for d in data]
+    accs.append(initial_accumulator())  # a run of no rows at all
+    table = metrics_table(np.array([tuple(a) for a in accs]), [0.1, 0.1, 0.2], 1.0)
+    records = metrics_records(table)
+    assert records == [metrics_from_accumulator(a, dt, 1.0)
+                       for a, dt in zip(accs, (0.1, 0.1, 0.2), strict=True)]
+    assert records[0] == run_metrics(settled) and records[1] == run_metrics(unsettled)
+    assert records[1]["t_converged_s"] is None and records[1]["max_abs_y1_m"] == 3.0
+    empty = records[2]
+    assert empty["duration_s"] == 0.0 and empty["max_abs_y1_m"] is None
+    assert empty["t_converged_s"] is None and empty["legs_started"] == 0
+    assert table["legs_started"].dtype == np.int64 and math.isnan(table["t_converged_s"][1])

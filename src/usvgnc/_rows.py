@@ -79,11 +79,11 @@ def _rebuild(template: Any, row, pos: int) -> tuple[Any, int]:
 
 def record_from_row(row, template: Any) -> Any:
     """``template`` with its scalar leaves replaced by ``row`` (inverse of :func:`row_of`)."""
-    rec, used = _rebuild(template, row, 0)
-    if used != len(row):
+    width = leaf_count(template)
+    if len(row) != width:
         raise ValueError(f"record_from_row: row of {len(row)} values for a record of "
-                         f"{used} scalar leaves")
-    return rec
+                         f"{width} scalar leaves")
+    return _rebuild(template, row, 0)[0]
 
 
 # ---------------------------------------------------------------------- compiled side

@@ -60,7 +60,7 @@ def batch_steps_per_s(n_vehicles: int, threads: int | None, repeats: int = 3) ->
     """Batched closed loop, metrics folded online, on ``threads`` threads."""
     distinct = build_batch([_scenario(i) for i in range(min(n_vehicles, 64))])
     batch = distinct.take(np.arange(n_vehicles) % len(distinct))
-    run_built_batch(distinct.take([0, 1]), threads)  # compile / warm
+    run_built_batch(distinct.take(np.arange(min(2, len(distinct)))), threads)  # warm
     steps = float(np.sum(batch.n_steps))
     return steps / _best_of(lambda: run_built_batch(batch, threads), repeats)
 
@@ -78,18 +78,23 @@ def _wavy_path(n_points: int, spacing_m: float = 5.0) -> Path:
 
 
 def path_length_ratio(repeats: int = 5) -> dict:
-    """Per-step cost on a 1,000,000-point path over a 100-point path (same spacing)."""
+    """Per-step cost on a 1,000,000-point path over a 100-point path (same spacing), both
+    with the preview tables the simulator builds; the two are timed alternately (best of
+    ``repeats`` each) so that drifting machine load does not favour either."""
     sc = parse_scenario({"path": {"kind": "line", "points": [[0.0, 0.0], [1.0, 0.0]]},
                          "initial": {"x": 0.0, "y": -5.0, "psi_deg": 0.0},
                          "mission": {"end": "circle"},
                          "simulation": {"duration": 400.0, "dt": _DT}})
     sp, _, st, noise = build_sim(sc)
     out = allocate_record(round(400.0 / _DT) + 1)
-    cost = {}
-    for n in (100, 1_000_000):
-        arrays = _wavy_path(n).arrays
-        run_closed_loop(sp, arrays, noise, st, out)
-        cost[n] = _best_of(lambda a=arrays: run_closed_loop(sp, a, noise, st, out), repeats)
+    arrays = {n: path_arrays_for(sc, _wavy_path(n)) for n in (100, 1_000_000)}
+    for a in arrays.values():
+        run_closed_loop(sp, a, noise, st, out)  # compile / warm
+    cost = dict.fromkeys(arrays, math.inf)
+    for _ in range(repeats):
+        for n, a in arrays.items():
+            cost[n] = min(cost[n], _best_of(lambda a=a: run_closed_loop(sp, a, noise, st, out),
+                                            1))
     return {"per_step_100_s": cost[100] / out.shape[0],
             "per_step_1e6_s": cost[1_000_000] / out.shape[0],
             "path_length_ratio": cost[1_000_000] / cost[100]}

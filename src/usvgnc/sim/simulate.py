@@ -183,7 +183,9 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
 def initial_state(sc: Scenario, path: Path, vp: CharlieParams, nav_params) -> SimState:
     """Initial state: scenario values, defaulting to the path start and its tangent.
 
-    The virtual target starts at the projection of the initial position on the path.
+    The virtual target starts at the projection of the initial position on the path. With
+    ideal navigation the filter never runs: its state is a placeholder (the prior at the
+    origin), shared between runs.
     """
     start = path.at(0.0)
     ini = sc.initial
@@ -193,8 +195,14 @@ def initial_state(sc: Scenario, path: Path, vp: CharlieParams, nav_params) -> Si
     n0 = min(max(steady_n_for_surge(vp, ini.u), vp.n_min), vp.n_max)
     veh = VehicleState(x, y, psi, ini.u, 0.0, 0.0, 0.0, n0)
     gui = initial_guidance_state(path.project(x, y))
-    nav = initial_nav_state(nav_params, x, y, psi, ini.u)
+    nav = initial_nav_state(nav_params, x, y, psi, ini.u) if sc.navigation.mode == "ekf" \
+        else _idle_nav_state(nav_params)
     return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0, nav, False, psi)
+
+
+@functools.lru_cache(maxsize=64)
+def _idle_nav_state(nav_params):
+    return initial_nav_state(nav_params, 0.0, 0.0, 0.0, 0.0)
 
 
 def simulate(sc: Scenario, base_dir: FsPath | None = None,
