@@ -16,7 +16,6 @@ release the GIL and run on a pool of Python threads, blocks of vehicles at a tim
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path as FsPath
@@ -73,12 +72,12 @@ def _run_ideal(sp, path, st, n_steps, band, acc):
 
 
 @standalone_kernel
-def _run_rows(lo, hi, rows, param_rows, state_rows, template, paths, path_index, n_steps,
+def _run_rows(picks, rows, param_rows, state_rows, template, paths, path_index, n_steps,
               band, acc_rows):
-    """Ideal-navigation vehicles ``rows[lo:hi]``: vehicle ``rows[j]`` has parameters
+    """Ideal-navigation vehicles ``rows[picks]``: vehicle ``rows[j]`` has parameters
     ``param_rows[j]`` and initial state ``state_rows[j]``, rows of ``template = (SimParams,
     SimState, SensorNoise)``; its accumulated metrics go to ``acc_rows[rows[j]]``."""
-    for j in range(lo, hi):
+    for j in picks:
         i = rows[j]
         acc = _run_ideal(load_row(param_rows[j], template[0]), paths[path_index[i]],
                          load_row(state_rows[j], template[1]), n_steps[i], band,
@@ -87,10 +86,10 @@ def _run_rows(lo, hi, rows, param_rows, state_rows, template, paths, path_index,
 
 
 @standalone_kernel
-def _run_lists(lo, hi, rows, params, noises, states, paths, path_index, n_steps, band,
+def _run_lists(picks, rows, params, noises, states, paths, path_index, n_steps, band,
                acc_rows):
     """EKF vehicles: like :func:`_run_rows` with the records in typed lists."""
-    for j in range(lo, hi):
+    for j in picks:
         i = rows[j]
         acc = _run_one(params[j], paths[path_index[i]], noises[j], states[j], n_steps[i],
                        band, initial_accumulator())
@@ -98,19 +97,19 @@ def _run_lists(lo, hi, rows, params, noises, states, paths, path_index, n_steps,
 
 
 @standalone_kernel
-def _record_rows(lo, hi, rows, param_rows, state_rows, template, paths, path_index, out):
+def _record_rows(picks, rows, param_rows, state_rows, template, paths, path_index, out):
     """Like :func:`_run_rows` but keeps every record: ``out[rows[j], k]`` is step k of that
     vehicle (all vehicles run ``out.shape[1]`` steps)."""
-    for j in range(lo, hi):
+    for j in picks:
         i = rows[j]
         run_closed_loop(load_row(param_rows[j], template[0]), paths[path_index[i]],
                         template[2], load_row(state_rows[j], template[1]), out[i])
 
 
 @standalone_kernel
-def _record_lists(lo, hi, rows, params, noises, states, paths, path_index, out):
+def _record_lists(picks, rows, params, noises, states, paths, path_index, out):
     """Like :func:`_record_rows` for the EKF vehicles (typed lists)."""
-    for j in range(lo, hi):
+    for j in picks:
         i = rows[j]
         run_closed_loop(params[j], paths[path_index[i]], noises[j], states[j], out[i])
 
@@ -234,13 +233,13 @@ def accumulate_batch(batch: BatchInput, threads: int | None = None,
     band = float(band_m)
     n_threads = _thread_count(threads, len(batch))
     if batch.ideal.size:
-        _in_threads(n_threads, batch.ideal.size, lambda lo, hi, paths: _run_rows(
-            lo, hi, batch.ideal, batch.param_rows, batch.state_rows, batch.template,
+        _in_threads(n_threads, batch.ideal.size, lambda picks, paths: _run_rows(
+            picks, batch.ideal, batch.param_rows, batch.state_rows, batch.template,
             paths, batch.path_index, batch.n_steps, band, acc_rows), batch.paths, False)
     if batch.ekf.size:
         params, noises, states = _typed_ekf(batch)
-        _in_threads(n_threads, batch.ekf.size, lambda lo, hi, paths: _run_lists(
-            lo, hi, batch.ekf, params, noises, states, paths, batch.path_index,
+        _in_threads(n_threads, batch.ekf.size, lambda picks, paths: _run_lists(
+            picks, batch.ekf, params, noises, states, paths, batch.path_index,
             batch.n_steps, band, acc_rows), batch.paths, True)
     return acc_rows
 
@@ -261,13 +260,13 @@ def record_batch(scenarios: Sequence[Scenario], base_dir: FsPath | None = None,
     out = np.empty((len(batch), int(batch.n_steps[0]), len(COLUMNS)))
     n_threads = _thread_count(threads, len(batch))
     if batch.ideal.size:
-        _in_threads(n_threads, batch.ideal.size, lambda lo, hi, paths: _record_rows(
-            lo, hi, batch.ideal, batch.param_rows, batch.state_rows, batch.template,
+        _in_threads(n_threads, batch.ideal.size, lambda picks, paths: _record_rows(
+            picks, batch.ideal, batch.param_rows, batch.state_rows, batch.template,
             paths, batch.path_index, out), batch.paths, False)
     if batch.ekf.size:
         params, noises, states = _typed_ekf(batch)
-        _in_threads(n_threads, batch.ekf.size, lambda lo, hi, paths: _record_lists(
-            lo, hi, batch.ekf, params, noises, states, paths, batch.path_index, out),
+        _in_threads(n_threads, batch.ekf.size, lambda picks, paths: _record_lists(
+            picks, batch.ekf, params, noises, states, paths, batch.path_index, out),
             batch.paths, True)
     return out
 
@@ -281,33 +280,27 @@ def _thread_count(threads: int | None, n_vehicles: int) -> int:
     return max(1, min(n, numba.config.NUMBA_NUM_THREADS, n_vehicles))
 
 
-BLOCK_VEHICLES = 32
-"""Vehicles are handed out in contiguous blocks of about this many (at least 4 blocks per
-thread), taken by whichever thread is free: runs of unequal cost, or a core lent to other
-work for a while, still leave no thread idle for long at the end of a batch."""
-
-
 def _in_threads(n_threads: int, n: int, work, paths: tuple, private_paths: bool) -> None:
-    """Run ``work(lo, hi, paths)`` over ``[0, n)`` in blocks on ``n_threads`` threads.
+    """Run ``work(picks, paths)`` for the positions ``0..n-1`` on ``n_threads`` threads.
 
-    The kernels release the GIL. ``private_paths``: give each thread its own copy of the
-    paths, for kernels that reference-count them at every step (the EKF loop): counts on
-    arrays shared between threads serialise them on one cache line.
+    Thread ``t`` takes the positions ``t, t + n_threads, ...`` in one call of a compiled
+    kernel that releases the GIL: one call per thread, so a busy Python thread (the
+    campaign building its next chunk) never holds a kernel up between blocks, and the
+    interleaving balances runs of unequal cost laid out in order (a swept duration).
+    ``private_paths``: give each thread its own copy of the paths, for kernels that
+    reference-count them at every step (the EKF loop): counts on arrays shared between
+    threads serialise them on one cache line.
     """
-    n_blocks = min(n, max(4 * n_threads, -(-n // BLOCK_VEHICLES))) if n_threads > 1 else 1
-    bounds = [(b * n // n_blocks, (b + 1) * n // n_blocks) for b in range(n_blocks)]
     if n_threads == 1:
-        work(0, n, paths)
+        work(np.arange(n, dtype=np.int64), paths)
         return
-    local = threading.local()
 
-    def block(lo_hi):
-        if not hasattr(local, "paths"):
-            local.paths = _copy_paths(paths) if private_paths else paths
-        work(*lo_hi, local.paths)
+    def part(t):
+        work(np.arange(t, n, n_threads, dtype=np.int64),
+             _copy_paths(paths) if private_paths else paths)
 
     with ThreadPoolExecutor(max_workers=n_threads) as pool:
-        for future in [pool.submit(block, b) for b in bounds]:
+        for future in [pool.submit(part, t) for t in range(n_threads)]:
             future.result()
 
 
