@@ -13,7 +13,7 @@ the ``*.nbi``/``*.nbc`` files under ``src/usvgnc`` (``find src -name '*.nb?' -de
 
 import numba
 
-__all__ = ["borrowing_kernel", "kernel", "parallel_kernel", "standalone_kernel"]
+__all__ = ["borrowing_kernel", "kernel", "standalone_kernel"]
 
 
 def kernel(fn):
@@ -27,15 +27,10 @@ def kernel(fn):
 
 
 def standalone_kernel(fn):
-    """Compile ``fn`` on its own, called rather than inlined: driver loops (so that a
-    ``prange`` caller sees one call) and large matrix code such as the EKF, whose inlining
-    would multiply the compile time of every closed loop for no run-time gain."""
+    """Compile ``fn`` on its own, called rather than inlined: driver loops (the batch
+    calls one per thread, the GIL released) and large matrix code such as the EKF, whose
+    inlining would multiply the compile time of every closed loop for no run-time gain."""
     return numba.njit(cache=True, nogil=True)(fn)
-
-
-def parallel_kernel(fn):
-    """Like :func:`kernel`, with ``prange`` loops run on numba's thread pool."""
-    return numba.njit(cache=True, nogil=True, parallel=True)(fn)
 
 
 def borrowing_kernel(fn):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 from llvmlite import ir
 from numba.core import cgutils, types
@@ -171,3 +172,12 @@ def store_row(typingctx, rec, row):
 def compiled_leaf_count(numba_type) -> int:
     """Scalar leaves of a numba record type (what :func:`load_row` reads)."""
     return _count(numba_type)
+
+
+if numba.config.DISABLE_JIT:  # the kernels run as Python: so must the row transfers
+    def load_row(row, template):
+        return record_from_row(row[:leaf_count(template)], template)
+
+    def store_row(rec, row):
+        values = row_of(rec)
+        row[:len(values)] = values
