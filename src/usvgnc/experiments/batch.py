@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path as FsPath
 
 import numba
@@ -114,6 +115,7 @@ def _record_lists(picks, rows, params, noises, states, paths, path_index, out):
         run_closed_loop(params[j], paths[path_index[i]], noises[j], states[j], out[i])
 
 
+@dataclass(eq=False)
 class BatchInput:
     """Inputs of the batch kernels, built once from scenarios (see the module docstring).
 
@@ -125,20 +127,18 @@ class BatchInput:
     its steps and step (s).
     """
 
-    def __init__(self, ideal, param_rows, state_rows, template, ekf, ekf_params, ekf_noises,
-                 ekf_states, paths, path_index, n_steps, dts):
-        self.ideal = ideal
-        self.param_rows = param_rows
-        self.state_rows = state_rows
-        self.template = template
-        self.ekf = ekf
-        self.ekf_params = ekf_params
-        self.ekf_noises = ekf_noises
-        self.ekf_states = ekf_states
-        self.paths = paths
-        self.path_index = path_index
-        self.n_steps = n_steps
-        self.dts = dts
+    ideal: np.ndarray
+    param_rows: np.ndarray
+    state_rows: np.ndarray
+    template: tuple | None
+    ekf: np.ndarray
+    ekf_params: list
+    ekf_noises: list
+    ekf_states: list
+    paths: tuple
+    path_index: np.ndarray
+    n_steps: np.ndarray
+    dts: np.ndarray
 
     def __len__(self) -> int:
         return int(self.n_steps.size)
