@@ -184,8 +184,8 @@ def initial_state(sc: Scenario, path: Path, vp: CharlieParams, nav_params) -> Si
     """Initial state: scenario values, defaulting to the path start and its tangent.
 
     The virtual target starts at the projection of the initial position on the path. With
-    ideal navigation the filter never runs: its state is a placeholder (the prior at the
-    origin), shared between runs.
+    ideal navigation the filter never runs and never reads its state: every such run
+    carries the same unused filter prior (at the origin).
     """
     start = path.at(0.0)
     ini = sc.initial
