@@ -1,7 +1,9 @@
 """Batched closed-loop simulation: N vehicles in one compiled, thread-parallel call.
 
 Every vehicle has its own parameters, initial state, duration and path. Each runs the very
-same :func:`usvgnc.sim.kernel.closed_loop_step` as the single-vehicle simulator and folds
+same step as the single-vehicle simulator (:func:`usvgnc.sim.kernel.closed_loop_step`, or
+with ideal navigation :func:`~usvgnc.sim.kernel.ideal_navigation` then
+:func:`~usvgnc.sim.kernel.after_navigation`) and folds
 its records into the run metrics on the fly (:func:`usvgnc.metrics.basic.accumulate`), so
 no trajectory is kept unless asked for. Vehicles are independent: the result of one never
 depends on the others or on the number of threads.
@@ -11,7 +13,8 @@ ideal-navigation vehicles are rows of two float64 matrices, rebuilt inside the c
 loop around one template (their navigation filter records are unused, so one template's
 arrays serve them all). EKF vehicles own arrays (sensor noise, covariance), so theirs
 travel as typed lists. Accumulated metrics come back as rows too. The compiled loops
-release the GIL and run on a pool of Python threads, blocks of vehicles at a time.
+release the GIL: each of a pool of Python threads makes one call over its share of the
+vehicles (interleaved).
 """
 
 from __future__ import annotations
