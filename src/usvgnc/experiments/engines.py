@@ -18,6 +18,7 @@ Dask and Ray are imported lazily, only when their engine is chosen.
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import logging
 import os
@@ -146,6 +147,15 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     return chunk_metrics(task, built, batch.accumulate_batch(built))
 
 
+def _import_extra(module: str, engine: str, extra: str):
+    """Import an engine's optional dependency, or say which extra installs it."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ConfigError(f"engine '{engine}' needs the [{extra}] extra: "
+                          f"pip install 'usvgnc[{extra}]'") from None
+
+
 def dask_setup(worker) -> None:
     """Dask preload hook of the local cluster's worker processes: leave Ctrl-C to the
     driver, which cancels the work and closes the cluster (no traceback per worker)."""
@@ -225,12 +235,7 @@ class DaskEngine:
     name = "dask"
 
     def __init__(self, address: str | None = None, workers: int | None = None) -> None:
-        try:
-            import distributed
-        except ImportError:
-            raise ConfigError("engine 'dask' needs the [cluster] extra: "
-                              "pip install 'usvgnc[cluster]'") from None
-        self._distributed = distributed
+        self._distributed = _import_extra("distributed", "dask", "cluster")
         self.address = address
         self.workers = workers or default_workers()
         self.cluster = None
@@ -348,12 +353,7 @@ class RayEngine:
     MAX_RETRIES = 3
 
     def __init__(self, address: str | None = None, workers: int | None = None) -> None:
-        try:
-            import ray
-        except ImportError:
-            raise ConfigError("engine 'ray' needs the [ray] extra: "
-                              "pip install 'usvgnc[ray]'") from None
-        self._ray = ray
+        self._ray = _import_extra("ray", "ray", "ray")
         self.address = address
         self.workers = workers or default_workers()
         self._started = False
