@@ -26,6 +26,7 @@ from usvgnc.cli._common import fail as _fail
 from usvgnc.cli.campaign import register as _register_campaign
 from usvgnc.cli.compare import register as _register_compare
 from usvgnc.cli.reproduce import register as _register_reproduce
+from usvgnc.cli.run import register as _register_run
 from usvgnc.errors import USVError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -138,6 +139,7 @@ def bench(
 _register_campaign(app)
 _register_compare(app)
 _register_reproduce(app)
+_register_run(app)
 
 
 def main() -> None:

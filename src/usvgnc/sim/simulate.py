@@ -43,7 +43,8 @@ from usvgnc.sim.kernel import (
 from usvgnc.sim.scenario import NavigationSection, Scenario, build_path
 from usvgnc.vehicles import PLANTS
 
-__all__ = ["SimResult", "build_sim", "n_rows", "navigation_setup", "path_arrays_for", "simulate"]
+__all__ = ["SimResult", "build_sim", "mission_params", "n_rows", "navigation_setup",
+           "path_arrays_for", "simulate", "speed_params"]
 
 _END_CODES = {"stop": END_STOP, "circle": END_CIRCLE, "reverse": END_REVERSE, "loop": END_LOOP}
 
@@ -131,6 +132,22 @@ def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
     return nav_params, noise
 
 
+def speed_params(s) -> SpeedParams:
+    """The SI record of a ``[speed]`` table (eqs. 10-11)."""
+    return SpeedParams(s.u_bar, s.u_min, s.u_max, math.radians(s.r_sat_deg_s), s.k_u,
+                       s.horizon, s.adaptation)
+
+
+def mission_params(m, inversions: int = 0) -> MissionParams:
+    """The SI record of a ``[mission]`` table's path-end keys; ``inversions``: the line
+    inversions of a line-inversion trial (0: an ordinary mission, whose steady-state keys
+    are then unused)."""
+    return MissionParams(
+        _END_CODES[m.end], m.legs, _END_CODES[m.final], math.radians(m.circle_yaw_rate_deg_s),
+        m.circle_speed, inversions, getattr(m, "steady_s", 0.0),
+        getattr(m, "steady_band_m", 0.0), math.radians(getattr(m, "steady_angle_deg", 0.0)))
+
+
 def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scenario>",
               path: Path | None = None):
     """Build ``(SimParams, Path, SimState, SensorNoise)`` from a validated scenario.
@@ -143,14 +160,9 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
     vp = vehicle_params(sc)
     g = sc.guidance
     law = g.law_params()
-    s = sc.speed
-    speed = SpeedParams(s.u_bar, s.u_min, s.u_max, math.radians(s.r_sat_deg_s), s.k_u,
-                        s.horizon, s.adaptation)
+    speed = speed_params(sc.speed)
     m = sc.mission
-    mission = MissionParams(
-        _END_CODES[m.end], m.legs, _END_CODES[m.final], math.radians(m.circle_yaw_rate_deg_s),
-        m.circle_speed, m.maneuvers if m.kind == "line_inversion" else 0, m.steady_s,
-        m.steady_band_m, math.radians(m.steady_angle_deg))
+    mission = mission_params(m, m.maneuvers if m.kind == "line_inversion" else 0)
     dt = sc.simulation.dt
     every = round(1.0 / (g.rate_hz * dt))
     nav_params, noise = navigation_setup(sc, vp)

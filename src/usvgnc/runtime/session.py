@@ -1,0 +1,75 @@
+"""One ``usvgnc run`` session from its configuration file: the link, the navigation source,
+the log and the supervisor opened, the loop run, everything closed on every way out."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path as FsPath
+
+from usvgnc.runtime.config import load_run_config
+from usvgnc.runtime.loop import RunSummary, Runtime
+
+__all__ = ["log_path", "run_session"]
+
+
+def log_path(cfg, base_dir: FsPath) -> FsPath | None:
+    """The MCAP log file of a run (``[log] mcap``, relative to the configuration's folder)."""
+    if cfg.log.mcap is None:
+        return None
+    file = FsPath(cfg.log.mcap)
+    return file if file.is_absolute() else base_dir / file
+
+
+def _nmea_factory(cfg, stack: contextlib.ExitStack):
+    """``origin -> NavigationSource`` for ``[nmea]``, or None without it."""
+    if cfg.nmea is None:
+        return None
+    from usvgnc.runtime.nmea import nmea_navigation
+
+    def make(origin):
+        source = nmea_navigation(cfg, origin)
+        stack.callback(source.close)
+        return source
+
+    return make
+
+
+def run_session(config_file: str | FsPath, *, on_update=None, on_start=None) -> RunSummary:
+    """Run the configuration in ``config_file`` until its mission ends (see
+    :class:`~usvgnc.runtime.loop.Runtime`).
+
+    ``on_start(runtime)`` is called once the link is open (before the first heartbeat), and
+    ``on_update(runtime)`` after each period. Raises :class:`~usvgnc.errors.ConfigError`
+    on a bad configuration, :class:`~usvgnc.runtime.vehicle.LinkError` when the vehicle
+    does not answer; ``KeyboardInterrupt`` passes through after HOLD was asked for and the
+    log closed.
+    """
+    from usvgnc.runtime.vehicle import MavlinkVehicle
+
+    config_file = FsPath(config_file)
+    cfg = load_run_config(config_file)
+    base_dir = config_file.parent
+    text = config_file.read_text(encoding="utf-8")
+    with contextlib.ExitStack() as stack:
+        log = None
+        file = log_path(cfg, base_dir)
+        if file is not None:
+            from usvgnc.runtime.log import LogWriter
+
+            log = stack.enter_context(LogWriter(file))
+        supervisor = None
+        if cfg.supervise is not None:
+            from usvgnc.runtime.supervise import SupervisorLink
+
+            supervisor = SupervisorLink(cfg.supervise.url, cfg.supervise.token)
+            stack.callback(supervisor.close)
+        link = cfg.link
+        vehicle = stack.enter_context(MavlinkVehicle(
+            link.mavlink, system_id=link.system_id, component_id=link.component_id,
+            target_system=link.target_system))
+        runtime = Runtime(cfg, vehicle, base_dir=base_dir, source=str(config_file),
+                          nav_factory=_nmea_factory(cfg, stack), log=log,
+                          supervisor=supervisor, on_update=on_update, config_text=text)
+        if on_start is not None:
+            on_start(runtime)
+        return runtime.run()
