@@ -11,9 +11,9 @@ import time
 from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
-from usvgnc.geo.geodesy import ned_to_geodetic  # noqa: E402
+from usvgnc.geo.geodesy import ned_to_geodetic
 
 M = mavutil.mavlink
 
@@ -133,9 +133,9 @@ class FakeAutopilot:
             ve = self._speed * math.sin(self.psi)
             boot_ms = int(now * 1000) & 0xFFFFFFFF
             self.conn.mav.global_position_int_send(
-                boot_ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), 0, 0,
-                int(round(vn * 100)), int(round(ve * 100)), 0,
-                int(round(math.degrees(self.psi) % 360 * 100)))
+                boot_ms, round(float(lat) * 1e7), round(float(lon) * 1e7), 0, 0,
+                round(vn * 100), round(ve * 100), 0,
+                round(math.degrees(self.psi) % 360 * 100))
             self.conn.mav.attitude_send(boot_ms, 0.0, 0.0, self.psi, 0.0, 0.0, self._r)
 
     def setpoints_between(self, t0: float, t1: float) -> list[Setpoint]:

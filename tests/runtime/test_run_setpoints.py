@@ -13,8 +13,8 @@ import threading
 import time
 
 import pytest
-
 from fake_autopilot import FakeAutopilot, free_udp_port
+
 from usvgnc.runtime.config import parse_run_config
 from usvgnc.runtime.loop import Runtime
 from usvgnc.runtime.mavlink_common import MODE_GUIDED, MODE_HOLD, MODE_MANUAL

@@ -97,6 +97,18 @@ def _count(n, word: str) -> str:
     return f"{n:,} {word}{'' if n == 1 else 's'}" if isinstance(n, int) else f"the {word}s"
 
 
+def _runtime_rows(rate: str, v: dict) -> list[tuple[str, str, str, str]]:
+    where = f"the real-time loop at {rate.replace('hz', ' Hz')}, {v['periods']} periods"
+    return [
+        (f"loop {rate} step p50 / p99", f"{v['step_p50_ms']:.3f} / {v['step_p99_ms']:.3f}",
+         "ms", f"{where}: deadline to the end of the period's work"),
+        (f"loop {rate} guidance p50 / p99",
+         f"{v['guidance_p50_ms']:.3f} / {v['guidance_p99_ms']:.3f}", "ms",
+         f"{where}: the compiled guidance step alone"),
+        (f"loop {rate} missed", f"{v['missed']}", "deadlines", where),
+    ]
+
+
 def bench_rows(result: dict) -> list[tuple[str, str, str, str]]:
     """The figures of ``usvgnc bench`` as :func:`figures_table` rows, with units."""
     rows = []
@@ -110,6 +122,8 @@ def bench_rows(result: dict) -> list[tuple[str, str, str, str]]:
             rows.append((label, *_bench_value(key, value), meaning.format(
                 vehicles=_count(result.get("batch_vehicles"), "vehicle"),
                 threads=_count(result.get("threads"), "thread"))))
+        elif key.startswith("runtime_") and isinstance(value, dict):
+            rows.extend(_runtime_rows(key.removeprefix("runtime_"), value))
         elif key not in ("batch_vehicles", "threads"):  # in the meanings above
             rows.append((key, f"{value}", "", ""))
     return rows

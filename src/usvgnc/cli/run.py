@@ -42,15 +42,18 @@ def status_table(runtime) -> Table:
     tim = runtime.latest.get("/timing", {})
     now = runtime.clock()
     hb_age = None if snap.heartbeat_at is None else now - snap.heartbeat_at
+    r_ref_deg_s = math.degrees(gui["r_ref"]) if "r_ref" in gui else None
     rows = [
         ("link", f"{runtime.vehicle.url}  heartbeat {_fmt(hb_age, '.1f', ' s')} ago"),
         ("vehicle", f"{snap.mode_name}, {'ARMED' if snap.armed else 'disarmed'}"),
         ("commanding", f"{'yes' if cmd.get('sent') else 'no'} ({cmd.get('reason', '-')})"),
-        ("navigation", f"{nav.get('source', '-')}  fix age {_fmt(nav.get('fix_age_s'), '.1f', ' s')}"
-                       f"  x {_fmt(nav.get('x'), '.1f')}  y {_fmt(nav.get('y'), '.1f')} m"),
-        ("errors", f"y1 {_fmt(gui.get('y1'), '+.2f', ' m')}  s {_fmt(gui.get('s'), '.1f', ' m')}"),
+        ("navigation", f"{nav.get('source', '-')}  fix age "
+                       f"{_fmt(nav.get('fix_age_s'), '.1f', ' s')}  x {_fmt(nav.get('x'), '.1f')}"
+                       f"  y {_fmt(nav.get('y'), '.1f')} m"),
+        ("errors", f"y1 {_fmt(gui.get('y1'), '+.2f', ' m')}  "
+                   f"s {_fmt(gui.get('s'), '.1f', ' m')}"),
         ("references", f"u* {_fmt(gui.get('u_ref'), '.2f', ' m/s')}  r* "
-                       f"{_fmt(math.degrees(gui['r_ref']) if 'r_ref' in gui else None, '+.2f', ' deg/s')}"),
+                       f"{_fmt(r_ref_deg_s, '+.2f', ' deg/s')}"),
         ("loop", f"p50 {_fmt(tim.get('p50_s', 0.0) * 1e3, '.2f', ' ms')}  p99 "
                  f"{_fmt(tim.get('p99_s', 0.0) * 1e3, '.2f', ' ms')}  missed "
                  f"{tim.get('missed', 0)}  steps {runtime.summary.steps}"),

@@ -20,10 +20,10 @@ import numpy as np
 from usvgnc._jit import standalone_kernel
 from usvgnc.control import CONTROLLERS
 from usvgnc.errors import ConfigError
+from usvgnc.geo.geodesy import geodetic_to_ned
 from usvgnc.guidance.mission import MODE_FOLLOW, guidance_step, initial_guidance_state
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
 from usvgnc.paths import builders
-from usvgnc.geo.geodesy import geodetic_to_ned
 from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
 from usvgnc.sim.simulate import mission_params, speed_params

@@ -45,19 +45,28 @@ from usvgnc.guidance.types import NavSolution
 from usvgnc.runtime.core import GuidanceRunner, mission_path, path_message
 from usvgnc.runtime.mavlink_common import MODE_GUIDED, mode_name
 
-__all__ = ["NavReading", "NavigationSource", "RunSummary", "Runtime", "TelemetryNavigation",
-           "LatencyStats"]
+__all__ = [
+    "LatencyStats",
+    "NavReading",
+    "NavigationSource",
+    "RunSummary",
+    "Runtime",
+    "TelemetryNavigation",
+]
 
 _HOLD_REPEAT_S = 1.0
 """While a failsafe lasts, HOLD is asked for again this often (s)."""
 
 
 class NavReading(NamedTuple):
-    """A navigation solution with the age of its newest position fix."""
+    """A navigation solution with the age of its newest position fix, and its latitude and
+    longitude when the source has them (None: computed from ``nav`` about the origin)."""
 
     nav: NavSolution
     fix_age_s: float
     source: str
+    lat_deg: float | None = None
+    lon_deg: float | None = None
 
 
 class NavigationSource(Protocol):
@@ -81,7 +90,7 @@ class TelemetryNavigation:
         if nav is None:
             return None
         age = now - min(snap.position_at, snap.attitude_at)
-        return NavReading(nav, age, "mavlink")
+        return NavReading(nav, age, "mavlink", snap.lat_deg, snap.lon_deg)
 
 
 class LatencyStats:
@@ -90,6 +99,8 @@ class LatencyStats:
     def __init__(self, window: int = 10_000) -> None:
         self._lat = collections.deque(maxlen=window)
         self.missed = 0
+        self._cached: tuple[float, float] | None = None
+        self._at = -math.inf
 
     def add(self, latency_s: float, missed: bool) -> None:
         self._lat.append(latency_s)
@@ -97,7 +108,15 @@ class LatencyStats:
 
     def percentile(self, q: float) -> float:
         """The ``q``-th percentile of the latencies (s); 0 with none yet."""
-        return float(np.percentile(self._lat, q)) if self._lat else 0.0
+        return float(np.percentile(np.fromiter(self._lat, float), q)) if self._lat else 0.0
+
+    def percentiles(self, now: float, every_s: float = 1.0) -> tuple[float, float]:
+        """``(p50, p99)``, recomputed at most every ``every_s`` (a percentile over the
+        whole window costs more than a guidance step)."""
+        if now - self._at >= every_s or self._cached is None:
+            self._cached = (self.percentile(50), self.percentile(99))
+            self._at = now
+        return self._cached
 
 
 @dataclass
@@ -151,6 +170,8 @@ class Runtime:
         self.sleep = sleep
         self.period_s = 1.0 / cfg.runtime.rate_hz
         self.stats = LatencyStats()
+        self.guidance_stats = LatencyStats()
+        """Durations of the guidance steps alone (s)."""
         self.summary = RunSummary()
         self.latest: dict[str, dict] = {}
         self.origin: tuple[float, float] | None = None
@@ -327,7 +348,9 @@ class Runtime:
         dt = self.period_s if self._last_guidance_at is None else \
             min(max(now - self._last_guidance_at, 0.2 * self.period_s), 3.0 * self.period_s)
         self._last_guidance_at = now
+        t0 = time.perf_counter()
         out = self.guidance.step(reading.nav, dt)
+        self.guidance_stats.add(time.perf_counter() - t0, False)
         self._u_ref, self._r_ref = out.u_ref, out.r_ref
         e = out.errors
         self.emit("/guidance", {
@@ -360,7 +383,9 @@ class Runtime:
 
     def _navigation_message(self, t: float, reading: NavReading) -> dict:
         n = reading.nav
-        lat, lon = ned_to_geodetic(n.x, n.y, self.origin[0], self.origin[1])
+        lat, lon = reading.lat_deg, reading.lon_deg
+        if lat is None or lon is None:
+            lat, lon = ned_to_geodetic(n.x, n.y, self.origin[0], self.origin[1])
         return {"t": t, "x": n.x, "y": n.y, "psi": n.psi, "u": n.u, "r": n.r, "vx": n.vx,
                 "vy": n.vy, "current_n": n.current_n, "current_e": n.current_e,
                 "lat_deg": float(lat), "lon_deg": float(lon),
@@ -371,10 +396,9 @@ class Runtime:
         latency = done - deadline
         missed = latency > self.period_s
         self.stats.add(latency, missed)
+        p50, p99 = self.stats.percentiles(done)
         self.emit("/timing", {"t": t, "latency_s": latency, "period_s": self.period_s,
-                              "missed": self.stats.missed,
-                              "p50_s": self.stats.percentile(50),
-                              "p99_s": self.stats.percentile(99)})
+                              "missed": self.stats.missed, "p50_s": p50, "p99_s": p99})
 
     # ------------------------------------------------------------------ operator
     def _apply_operator_commands(self) -> None:
