@@ -17,6 +17,14 @@ from usvgnc.geo.geodesy import ned_to_geodetic
 
 M = mavutil.mavlink
 
+WAYPOINTS = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t44.400000\t8.930000\t0\t1
+1\t0\t3\t16\t0\t0\t0\t0\t44.400000\t8.930000\t0\t1
+2\t0\t3\t16\t0\t0\t0\t0\t44.401000\t8.930000\t0\t1
+3\t0\t3\t16\t0\t0\t0\t0\t44.401000\t8.931500\t0\t1
+"""
+"""A QGC WPL 110 mission: home, then three waypoints (a leg north, a leg east)."""
+
 
 def free_udp_port() -> int:
     """A UDP port nobody listens on now."""

@@ -13,7 +13,7 @@ import threading
 import time
 
 import pytest
-from fake_autopilot import FakeAutopilot, free_udp_port
+from fake_autopilot import WAYPOINTS, FakeAutopilot, free_udp_port
 
 from usvgnc.runtime.config import parse_run_config
 from usvgnc.runtime.loop import Runtime
@@ -22,12 +22,6 @@ from usvgnc.runtime.vehicle import MavlinkVehicle
 
 RATE_HZ = 10.0
 NAV_TIMEOUT_S = 1.0
-WAYPOINTS = """QGC WPL 110
-0\t1\t0\t16\t0\t0\t0\t0\t44.400000\t8.930000\t0\t1
-1\t0\t3\t16\t0\t0\t0\t0\t44.400000\t8.930000\t0\t1
-2\t0\t3\t16\t0\t0\t0\t0\t44.401000\t8.930000\t0\t1
-3\t0\t3\t16\t0\t0\t0\t0\t44.401000\t8.931500\t0\t1
-"""
 
 
 @pytest.fixture

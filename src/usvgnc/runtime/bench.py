@@ -54,6 +54,7 @@ class InProcessVehicle:
         self._r = 0.0
         self._at = clock()
         self.targets = 0
+        self.hold_requests = 0
         self._advance()
 
     def _advance(self) -> None:
@@ -89,6 +90,7 @@ class InProcessVehicle:
         return True
 
     def request_hold(self) -> bool:
+        self.hold_requests += 1
         return True
 
 

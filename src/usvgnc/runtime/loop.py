@@ -210,19 +210,16 @@ class Runtime:
     # ------------------------------------------------------------------ set-up
     def start(self) -> None:
         """Wait for the autopilot, get the mission, build the guidance, log the start."""
+        from_file = self.cfg.mission.resolved_source == "file"
+        path = self._path(None) if from_file else None  # a bad file fails before the wait
         snap = self.vehicle.wait_heartbeat(self.cfg.link.heartbeat_wait_s)
         self._t0 = self.clock()
         self.event("link", f"connected to system {snap.system} ({self.vehicle.url}), "
                            f"mode {snap.mode_name}, {'armed' if snap.armed else 'disarmed'}")
-        waypoints = None
-        if self.cfg.mission.resolved_source == "vehicle":
+        if not from_file:
             waypoints = self.vehicle.download_mission(self.cfg.mission.download_timeout_s)
             self.event("mission", f"downloaded {len(waypoints)} waypoints from the vehicle")
-        path = mission_path(self.cfg, self.base_dir, self.source, waypoints)
-        self.origin = path.geodetic_origin or self.cfg.geo.origin
-        if self.origin is None:
-            raise ConfigError(f"{self.source}: geo.origin: a mission in local metres needs "
-                              "the geodetic origin of its frame (geo.origin = [lat, lon])")
+            path = self._path(waypoints)
         self.guidance = GuidanceRunner(self.cfg, path)
         self.guidance.warm_up()
         self.nav_source = self._nav_factory(self.origin)
@@ -238,6 +235,14 @@ class Runtime:
         if self.cfg.runtime.take_control:
             self.vehicle.set_mode(MODE_GUIDED)
             self.event("mode", "asked for GUIDED (take_control = true)")
+
+    def _path(self, waypoints):
+        path = mission_path(self.cfg, self.base_dir, self.source, waypoints)
+        self.origin = path.geodetic_origin or self.cfg.geo.origin
+        if self.origin is None:
+            raise ConfigError(f"{self.source}: geo.origin: a mission in local metres needs "
+                              "the geodetic origin of its frame (geo.origin = [lat, lon])")
+        return path
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> RunSummary:

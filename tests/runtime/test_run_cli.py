@@ -1,0 +1,60 @@
+"""``usvgnc run``: bad configurations exit 2 with one line, a silent link exits 1, and the
+live view shows what an operator needs."""
+
+from __future__ import annotations
+
+from fake_autopilot import WAYPOINTS, free_udp_port
+from typer.testing import CliRunner
+
+from usvgnc.cli.main import app
+from usvgnc.cli.run import status_table
+from usvgnc.runtime.bench import InProcessVehicle
+from usvgnc.runtime.config import parse_run_config
+from usvgnc.runtime.loop import Runtime
+
+
+def _run(tmp_path, text: str):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(text)
+    return cfg, CliRunner().invoke(app, ["run", str(cfg)])
+
+
+def test_unknown_key_is_one_line_exit_2(tmp_path):
+    cfg, res = _run(tmp_path, '[mission]\nfile = "m.waypoints"\n[runtime]\nrate = 5\n')
+    assert res.exit_code == 2
+    assert res.output.strip() == f"error: {cfg}: runtime.rate: unknown key"
+
+
+def test_missing_mission_file_fails_before_waiting_for_the_vehicle(tmp_path):
+    port = free_udp_port()
+    cfg, res = _run(tmp_path, f'[link]\nmavlink = "udpin:127.0.0.1:{port}"\n'
+                              '[mission]\nfile = "nowhere.waypoints"\n')
+    assert res.exit_code == 2
+    lines = res.output.strip().splitlines()
+    assert lines[-1].startswith(f"error: {cfg}: mission.file: ")
+    assert "nowhere.waypoints" in lines[-1]
+
+
+def test_a_silent_link_exits_1_with_one_line(tmp_path):
+    (tmp_path / "m.waypoints").write_text(WAYPOINTS)
+    port = free_udp_port()
+    _cfg, res = _run(tmp_path, f'[link]\nmavlink = "udpin:127.0.0.1:{port}"\n'
+                               'heartbeat_wait_s = 0.3\n[mission]\nfile = "m.waypoints"\n')
+    assert res.exit_code == 1
+    assert res.output.strip().splitlines()[-1] == (
+        f"error: udpin:127.0.0.1:{port}: no heartbeat from an autopilot in 0.3 s")
+
+
+def test_the_live_view_names_mode_errors_references_and_timing():
+    cfg = parse_run_config({"mission": {"source": "vehicle"},
+                            "runtime": {"duration_s": 0.35, "live": False}}, "<test>")
+    runtime = Runtime(cfg, InProcessVehicle(), source="<test>")
+    runtime.run()
+    from rich.console import Console
+
+    console = Console(width=120, record=True)
+    console.print(status_table(runtime))
+    text = console.export_text()
+    for word in ("GUIDED, ARMED", "commanding", "yes (guided)", "y1 ", "u* 0.", "p99",
+                 "missed 0", "run ended: duration_s = 0.35 s reached"):
+        assert word in text, (word, text)
