@@ -118,6 +118,9 @@ class RuntimeSection(_Section):
     nav_timeout_s: float = Field(2.0, gt=0, le=60,
                                  description="no position for this long: failsafe (s)")
     live: bool = Field(True, description="show the live status table on the terminal")
+    time_scale: float = Field(
+        1.0, ge=1, le=100, description="vehicle seconds per wall-clock second: 1 on a boat; "
+                                       "a usvgnc sitl --speedup K runs with K")
 
 
 class LogSection(_Section):

@@ -169,6 +169,7 @@ class Runtime:
         self.clock = clock
         self.sleep = sleep
         self.period_s = 1.0 / cfg.runtime.rate_hz
+        self._time_scale = cfg.runtime.time_scale
         self.stats = LatencyStats()
         self.guidance_stats = LatencyStats()
         """Durations of the guidance steps alone (s)."""
@@ -190,8 +191,8 @@ class Runtime:
 
     # ------------------------------------------------------------------ output
     def t(self) -> float:
-        """Seconds since the run started."""
-        return self.clock() - self._t0
+        """Seconds since the run started (vehicle time: wall-clock time x ``time_scale``)."""
+        return (self.clock() - self._t0) * self._time_scale
 
     def emit(self, topic: str, data: dict) -> None:
         """One topic message to the log, the supervisor and the live view."""
@@ -227,7 +228,8 @@ class Runtime:
             "t": self.t(), "version": __version__, "source": "run",
             "law": self.cfg.guidance.law, "plant": self.cfg.vehicle.model,
             "rate_hz": self.cfg.runtime.rate_hz, "origin_lat_deg": self.origin[0],
-            "origin_lon_deg": self.origin[1], "start_unix_s": time.time() - self.t(),
+            "origin_lon_deg": self.origin[1],
+            "start_unix_s": time.time() - (self.clock() - self._t0),
             "config": self.config_text})
         self.emit("/path", path_message(path, self.t()))
         self.event("mission", f"path of {path.length:.1f} m about origin "
@@ -293,7 +295,7 @@ class Runtime:
     def step(self, deadline: float) -> None:
         """One period whose start was due at ``deadline`` (monotonic s)."""
         now = self.clock()
-        t = now - self._t0
+        t = (now - self._t0) * self._time_scale
         self._apply_operator_commands()
         snap = self.vehicle.snapshot()
         self._track_mode(snap)
@@ -354,7 +356,7 @@ class Runtime:
             min(max(now - self._last_guidance_at, 0.2 * self.period_s), 3.0 * self.period_s)
         self._last_guidance_at = now
         t0 = time.perf_counter()
-        out = self.guidance.step(reading.nav, dt)
+        out = self.guidance.step(reading.nav, dt * self._time_scale)
         self.guidance_stats.add(time.perf_counter() - t0, False)
         self._u_ref, self._r_ref = out.u_ref, out.r_ref
         e = out.errors
