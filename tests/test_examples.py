@@ -11,9 +11,9 @@ from usvgnc.sim.simulate import simulate
 
 EXAMPLES_DIR = Path(__file__).parent.parent / "examples"
 EXAMPLES = sorted(EXAMPLES_DIR.glob("*.toml"))
-# Campaign specs (`usvgnc campaign`) and comparison specs (`usvgnc compare`) are not
-# scenarios; their names say so.
-SPEC_PREFIXES = ("campaign", "compare")
+# Campaign specs (`usvgnc campaign`), comparison specs (`usvgnc compare`) and run
+# configurations (`usvgnc run`) are not scenarios; their names say so.
+SPEC_PREFIXES = ("campaign", "compare", "run")
 SCENARIOS = [p for p in EXAMPLES if not p.name.startswith(SPEC_PREFIXES)]
 
 
@@ -36,3 +36,13 @@ def test_one_example_per_path_file_format():
             assert (file.parent / path["file"]).is_file()
             formats.add(Path(path["file"]).suffix)
     assert formats >= {".csv", ".gpx", ".plan", ".geojson", ".waypoints"}
+
+
+@pytest.mark.parametrize("file", sorted(EXAMPLES_DIR.glob("run_*.toml")), ids=lambda p: p.stem)
+def test_run_configuration_examples_validate_and_find_their_mission(file):
+    from usvgnc.runtime.config import load_run_config
+    from usvgnc.runtime.core import mission_path
+
+    cfg = load_run_config(file)
+    path = mission_path(cfg, file.parent, str(file))
+    assert path.length > 100.0

@@ -231,6 +231,37 @@ class Run:
                                  options)
         return write_run_dir(out_dir, files, force)
 
+    def save_mcap(self, file: str | os.PathLike, *, start_unix_s: float | None = None
+                  ) -> FsPath:
+        """Write the run as an MCAP log (``usvgnc simulate --mcap FILE``).
+
+        The topics of a run on a vehicle (:mod:`usvgnc.runtime.topics`), one message per
+        guidance step, viewable in Foxglove and replayed by ``usvgnc replay``
+        (:func:`usvgnc.runtime.log.simulation_messages` says what each topic holds).
+
+        Parameters
+        ----------
+        file : str or os.PathLike
+            The ``.mcap`` file (replaced if it exists; its folder is created).
+        start_unix_s : float, optional
+            Wall-clock time of ``t = 0`` for the log times (default: now).
+
+        Returns
+        -------
+        pathlib.Path
+            The file.
+
+        Raises
+        ------
+        ConfigError
+            The file cannot be written (one line naming it).
+        """
+        from usvgnc.runtime.log import write_simulation_log
+
+        return write_simulation_log(file, self.trajectory, self.scenario, self.path,
+                                    source=self.source, origin=self.origin,
+                                    start_unix_s=start_unix_s)
+
     def __repr__(self) -> str:
         t = self.trajectory["t"]
         y1 = self.metrics.get("max_abs_y1_m")

@@ -132,9 +132,8 @@ class LogSection(_Section):
 class NmeaSection(_Section):
     """``[nmea]``: NMEA 0183 position and heading instead of the autopilot's."""
 
-    url: str = Field(min_length=1, description="udpin:HOST:PORT, tcp:HOST:PORT, a serial "
-                                               "device or file:PATH")
-    baud: int = Field(4800, gt=0, le=921600, description="serial speed")
+    url: str = Field(min_length=1, description="udpin:HOST:PORT, tcp:HOST:PORT, "
+                                               "serial:DEVICE[:BAUD] or file:PATH")
 
 
 class SuperviseSection(_Section):
@@ -176,6 +175,13 @@ def parse_run_config(data: dict, source: str = "<run config>") -> RunConfig:
     except ValidationError as exc:
         _err, parts, msg = first_error(exc, ("vehicle", "params"))
         raise ConfigError(one_line(source, parts, msg)) from None
+    if cfg.nmea is not None:
+        from usvgnc.runtime.nmea import parse_nmea_url
+
+        try:
+            parse_nmea_url(cfg.nmea.url)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
     return cfg
 
 

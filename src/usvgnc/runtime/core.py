@@ -11,7 +11,6 @@ them: surge in ``[0, u_max]``, yaw rate within the plant's ``|r*|`` limit.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path as FsPath
 from typing import NamedTuple
 
@@ -28,7 +27,7 @@ from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
 from usvgnc.sim.simulate import mission_params, speed_params
 
-__all__ = ["GuidanceOutput", "GuidanceRunner", "mission_path", "path_message"]
+__all__ = ["GuidanceOutput", "GuidanceRunner", "mission_path"]
 
 
 class GuidanceOutput(NamedTuple):
@@ -133,15 +132,3 @@ def mission_path(cfg, base_dir: FsPath | None, source: str,
         raise ConfigError(f"{source}: mission.source: the vehicle's mission: {exc}") from None
     path.geodetic_origin = (float(origin[0]), float(origin[1]))
     return path
-
-
-def path_message(path: Path, t: float, max_samples: int = 2000) -> dict:
-    """The ``/path`` topic message of ``path`` (at most ``max_samples`` samples, ends kept)."""
-    a = path.arrays
-    n = a.s.size
-    idx = np.unique(np.linspace(0, n - 1, min(n, max_samples)).round().astype(int))
-    return {"t": float(t), "s": a.s[idx].tolist(), "x": a.x[idx].tolist(),
-            "y": a.y[idx].tolist(),
-            "psi_f": [math.remainder(v, 2 * math.pi) for v in a.psi[idx]],
-            "c_c": a.c[idx].tolist(), "closed": bool(a.closed),
-            "length_m": float(a.length)}

@@ -42,7 +42,8 @@ from usvgnc.errors import ConfigError
 from usvgnc.geo.geodesy import ned_to_geodetic
 from usvgnc.guidance.mission import MODE_STOP
 from usvgnc.guidance.types import NavSolution
-from usvgnc.runtime.core import GuidanceRunner, mission_path, path_message
+from usvgnc.runtime.core import GuidanceRunner, mission_path
+from usvgnc.runtime.log import path_message
 from usvgnc.runtime.mavlink_common import MODE_GUIDED, mode_name
 
 __all__ = [
@@ -72,9 +73,9 @@ class NavReading(NamedTuple):
 class NavigationSource(Protocol):
     """Where positions and headings come from."""
 
-    def read(self, now: float, u_ref: float, r_ref: float) -> NavReading | None:
-        """The solution at ``now`` (monotonic s), given the references being commanded;
-        None while there is none yet."""
+    def read(self, now: float, references: tuple[float, float] | None) -> NavReading | None:
+        """The solution at ``now`` (monotonic s); ``references``: the ``(u_ref, r_ref)``
+        sent over the last period, None when nothing was. None while there is none yet."""
 
 
 class TelemetryNavigation:
@@ -84,13 +85,36 @@ class TelemetryNavigation:
         self._vehicle = vehicle
         self._origin = origin
 
-    def read(self, now: float, u_ref: float, r_ref: float) -> NavReading | None:
+    def read(self, now: float, references: tuple[float, float] | None) -> NavReading | None:
         snap = self._vehicle.snapshot()
         nav = snap.navigation(self._origin)
-        if nav is None:
-            return None
-        age = now - min(snap.position_at, snap.attitude_at)
+        if nav is None or not all(math.isfinite(v) for v in nav):
+            return None  # none yet, or a corrupt message: no navigation, hence no command
+        age = max(0.0, now - min(snap.position_at, snap.attitude_at))
         return NavReading(nav, age, "mavlink", snap.lat_deg, snap.lon_deg)
+
+
+class NmeaNavigation:
+    """NMEA 0183 fixes through the project's EKF (:class:`usvgnc.runtime.nmea.NmeaNavigator`
+    over its :class:`~usvgnc.runtime.nmea.NmeaReader`); the references sent drive the
+    filter's prediction (nothing sent: its hold model)."""
+
+    def __init__(self, navigator, reader) -> None:
+        self.navigator = navigator
+        self.reader = reader
+
+    def read(self, now: float, references: tuple[float, float] | None) -> NavReading | None:
+        if references is None:
+            self.navigator.set_references(None)
+        else:
+            self.navigator.set_references(*references)
+        nav = self.navigator.solution(now)
+        if nav is None or not all(math.isfinite(v) for v in nav):
+            return None
+        return NavReading(nav, max(0.0, self.navigator.fix_age_s(now)), "nmea")
+
+    def close(self) -> None:
+        self.reader.close()
 
 
 class LatencyStats:
@@ -181,6 +205,7 @@ class Runtime:
         self._commanding = False
         self._ever_commanded = False
         self._failsafe: str | None = None
+        self._hold_pending = False
         self._last_hold_request = -math.inf
         self._last_mode: int | None = None
         self._last_armed: bool | None = None
@@ -299,7 +324,8 @@ class Runtime:
         self._apply_operator_commands()
         snap = self.vehicle.snapshot()
         self._track_mode(snap)
-        reading = self.nav_source.read(now, self._u_ref, self._r_ref)
+        reading = self.nav_source.read(now, (self._u_ref, self._r_ref) if self._commanding
+                                       else None)
         reason = self._reason_not_to_command(snap, reading, now)
         if reason in ("link_lost", "stale_nav"):
             self._failsafe_hold(reason, now)
@@ -340,14 +366,20 @@ class Runtime:
         return "guided"
 
     def _failsafe_hold(self, reason: str, now: float) -> None:
-        first = self._failsafe != reason
-        if first:
-            self.event("failsafe", {"link_lost": "link lost", "stale_nav":
-                                    "navigation stale"}[reason] + ": asking for HOLD")
-        self._failsafe = reason
+        """Stale navigation or a lost link while we were commanding: ask for HOLD at once,
+        and every second while the vehicle stays in GUIDED (or cannot be heard). A vehicle
+        we were not commanding (waiting for navigation, or in another's hands) is left as
+        it is."""
         snap = self.vehicle.snapshot()
-        if (snap.mode == MODE_GUIDED or reason == "link_lost" or first) and \
-                now - self._last_hold_request >= _HOLD_REPEAT_S:
+        if self._failsafe != reason:
+            self._failsafe = reason
+            self._hold_pending = self._commanding
+            if self._hold_pending:
+                self.event("failsafe", {"link_lost": "link lost", "stale_nav":
+                                        "navigation stale"}[reason] + ": asking for HOLD")
+        if reason == "stale_nav" and snap.mode != MODE_GUIDED:
+            self._hold_pending = False  # out of GUIDED: in HOLD, or an operator took over
+        if self._hold_pending and now - self._last_hold_request >= _HOLD_REPEAT_S:
             self.vehicle.request_hold()
             self._last_hold_request = now
 

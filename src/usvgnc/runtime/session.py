@@ -7,9 +7,9 @@ import contextlib
 from pathlib import Path as FsPath
 
 from usvgnc.runtime.config import load_run_config
-from usvgnc.runtime.loop import RunSummary, Runtime
+from usvgnc.runtime.loop import NmeaNavigation, RunSummary, Runtime
 
-__all__ = ["log_path", "run_session"]
+__all__ = ["log_path", "nmea_navigation", "run_session"]
 
 
 def log_path(cfg, base_dir: FsPath) -> FsPath | None:
@@ -24,7 +24,6 @@ def _nmea_factory(cfg, stack: contextlib.ExitStack):
     """``origin -> NavigationSource`` for ``[nmea]``, or None without it."""
     if cfg.nmea is None:
         return None
-    from usvgnc.runtime.nmea import nmea_navigation
 
     def make(origin):
         source = nmea_navigation(cfg, origin)
@@ -32,6 +31,19 @@ def _nmea_factory(cfg, stack: contextlib.ExitStack):
         return source
 
     return make
+
+
+def nmea_navigation(cfg, origin: tuple[float, float]) -> NmeaNavigation:
+    """The ``[nmea]`` source of a run: its reader started, the EKF on the run's
+    ``[vehicle]`` model with the noise levels of ``[navigation]``, about ``origin``."""
+    from usvgnc.runtime.nmea import NmeaNavigator, NmeaReader
+    from usvgnc.sim.simulate import sensor_params
+
+    reader = NmeaReader(cfg.nmea.url)
+    reader.start()
+    navigator = NmeaNavigator(cfg.vehicle.plant_params(), reader, origin=origin,
+                              sensors=sensor_params(cfg.navigation))
+    return NmeaNavigation(navigator, reader)
 
 
 def run_session(config_file: str | FsPath, *, on_update=None, on_start=None) -> RunSummary:

@@ -44,7 +44,7 @@ from usvgnc.sim.scenario import NavigationSection, Scenario, build_path
 from usvgnc.vehicles import PLANTS
 
 __all__ = ["SimResult", "build_sim", "mission_params", "n_rows", "navigation_setup",
-           "path_arrays_for", "simulate", "speed_params"]
+           "path_arrays_for", "sensor_params", "simulate", "speed_params"]
 
 _END_CODES = {"stop": END_STOP, "circle": END_CIRCLE, "reverse": END_REVERSE, "loop": END_LOOP}
 
@@ -115,15 +115,21 @@ def _ideal_navigation_setup(nv: NavigationSection, dt: float, vp):
     return _navigation_setup(nv, dt, vp, 0, 0)
 
 
-def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
-                      seed: int):
-    sensors = SensorParams(
+def sensor_params(nv: NavigationSection) -> SensorParams:
+    """The SI sensor record of a ``[navigation]`` table (the simulated sensors, and the
+    noise levels the filter assumes)."""
+    return SensorParams(
         gps_rate_hz=nv.gps_rate_hz, gps_sigma_m=nv.gps_sigma_m,
         gps_latency_s=nv.gps_latency_s, gps_outlier_prob=nv.gps_outlier_prob,
         gps_outlier_m=nv.gps_outlier_m, compass_rate_hz=nv.compass_rate_hz,
         compass_sigma_rad=math.radians(nv.compass_sigma_deg),
         compass_bias_rad=math.radians(nv.compass_bias_deg), gyro_rate_hz=nv.gyro_rate_hz,
         gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s))
+
+
+def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
+                      seed: int):
+    sensors = sensor_params(nv)
     nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors,
                                  **nv.filter.model_dump())
     rng = np.random.default_rng(np.random.SeedSequence(seed))
