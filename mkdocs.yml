@@ -11,6 +11,7 @@ nav:
   - Metrics: metrics.md
   - Equations to code: equations.md
   - Comparing guidance laws: compare.md
+  - Driving a boat (run, sitl, NMEA, logs): runtime.md
   - Models and methods:
       - Guidance laws: guidance-laws.md
       - Charlie model: charlie-model.md

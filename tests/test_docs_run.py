@@ -132,6 +132,12 @@ def test_toml_blocks_are_valid_scenario_tables(page):
         if page.name == "compare.md":  # comparison specs (usvgnc compare)
             parse_compare(data, f"{_rel(page)}:{line}")
             continue
+        if page.name == "runtime.md":  # run configurations (usvgnc run), or tables of one
+            from usvgnc.runtime.config import parse_run_config
+
+            data.setdefault("mission", {"source": "vehicle"})
+            parse_run_config(data, f"{_rel(page)}:{line}")
+            continue
         data.setdefault("path", {"kind": "line", "points": [[0.0, 0.0], [100.0, 0.0]]})
         parse_scenario(data, f"{_rel(page)}:{line}")
 
