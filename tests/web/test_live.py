@@ -250,3 +250,38 @@ def test_a_page_that_goes_is_forgotten(server):
     with server.ws("/ws/runtime") as runtime:
         publish(runtime, "/navigation", NAV)  # nobody listens: nothing breaks
         server.wait_until(lambda: "/navigation" in server.relay.latest, "the message")
+
+
+def test_the_real_runtime_is_supervised_stopped_and_given_a_new_path(server):
+    """``usvgnc run``'s own loop and supervisor link (an in-process vehicle): the page
+    sees its topics, a new path posted by the operator is followed, the stop ends it."""
+    from usvgnc.runtime.bench import InProcessVehicle
+    from usvgnc.runtime.config import parse_run_config
+    from usvgnc.runtime.loop import Runtime
+    from usvgnc.runtime.supervise import SupervisorLink
+
+    cfg = parse_run_config({"mission": {"source": "vehicle"},
+                            "runtime": {"duration_s": 30.0, "live": False}}, "<test>")
+    link = SupervisorLink(f"ws://127.0.0.1:{server.port}/ws/runtime", TOKEN)
+    vehicle = InProcessVehicle()
+    runtime = Runtime(cfg, vehicle, source="<test>", supervisor=link)
+    thread = threading.Thread(target=runtime.run, daemon=True)
+    try:
+        server.wait_until(link.connected.is_set, "the runtime's connection")
+        thread.start()
+        server.wait_until(lambda: "/guidance" in server.http.get(
+            "/api/live", headers=AUTH).json()["latest"], "guidance on /api/live")
+        res = server.http.post("/api/live/path", headers=AUTH, json={"path": POLYLINE})
+        assert res.status_code == 200, res.text
+        server.wait_until(lambda: any(k == "path" for _t, k, _d in runtime.summary.events),
+                          "the new path")
+        assert runtime.guidance.path.length == pytest.approx(
+            100.0 + 80.0 - 2 * 15.0 + math.pi / 2 * 15.0, rel=1e-3)
+        assert server.http.post("/api/live/stop", headers=AUTH).status_code == 200
+        thread.join(timeout=5.0)
+        assert runtime.summary.end_reason == "stopped by the operator"
+        assert vehicle.hold_requests >= 1
+    finally:
+        runtime._stop_reason = runtime._stop_reason or "test over"
+        thread.join(timeout=5.0)
+        link.close()
