@@ -12,6 +12,7 @@ nav:
   - Equations to code: equations.md
   - Comparing guidance laws: compare.md
   - Driving a boat (run, sitl, NMEA, logs): runtime.md
+  - Web GUI: gui.md
   - Models and methods:
       - Guidance laws: guidance-laws.md
       - Charlie model: charlie-model.md
