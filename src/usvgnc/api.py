@@ -25,7 +25,6 @@ argument of the wrong type) is a :class:`TypeError`.
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
 import tempfile
@@ -40,6 +39,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from usvgnc._toml import toml_document
 from usvgnc.errors import ConfigError
 from usvgnc.experiments.campaign import load_campaign, run_campaign
 from usvgnc.experiments.outputs import COLUMN_INFO, trajectory_frame
@@ -440,28 +440,11 @@ def simulate(scenario: ScenarioLike = None, *, path: Path | Mapping | None = Non
 
 
 # ------------------------------------------------------------------ campaign
-def _toml_value(value: Any) -> str:
-    """``value`` as a TOML value (tables inline)."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        return repr(value)  # repr of inf and nan ('inf', 'nan') is TOML too
-    if isinstance(value, str):
-        return json.dumps(value)  # a JSON string is a TOML basic string
-    if isinstance(value, os.PathLike):
-        return json.dumps(os.fspath(value))
-    if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(v)}"
-                               for k, v in value.items()) + "}"
-    if isinstance(value, Sequence | np.ndarray):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"campaign(): cannot write {value!r} ({type(value).__name__}) in TOML")
-
-
 def _toml(doc: Mapping) -> str:
-    return "".join(f"{json.dumps(str(k))} = {_toml_value(v)}\n" for k, v in doc.items())
+    try:
+        return toml_document(doc)
+    except TypeError as exc:
+        raise TypeError(f"campaign(): {exc}") from None
 
 
 def _absolute_path_file(scenario: Mapping) -> dict:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_path_io import meridian_m_per_deg, parallel_m_per_deg
 
 from usvgnc.errors import PathError
 from usvgnc.paths.builders import polyline
@@ -24,23 +25,8 @@ from usvgnc.paths.export import (
 )
 from usvgnc.paths.io import load_path_file
 
-# WGS84 (NIMA TR8350.2): semi-major axis and first eccentricity squared.
-_A = 6378137.0
-_E2 = 6.69437999014e-3
 ORIGIN = (44.4, 8.9)  # Genoa harbour
 POINTS = np.array([[0.0, 0.0], [120.0, 15.5], [180.25, 140.0], [60.0, 260.0], [-40.0, 200.0]])
-
-
-def meridian_m_per_deg(lat_deg: float) -> float:
-    """Metres per degree of latitude: meridian radius of curvature M times pi/180."""
-    s2 = math.sin(math.radians(lat_deg)) ** 2
-    return _A * (1.0 - _E2) / (1.0 - _E2 * s2) ** 1.5 * math.pi / 180.0
-
-
-def parallel_m_per_deg(lat_deg: float) -> float:
-    """Metres per degree of longitude: prime vertical radius N cos(lat) times pi/180."""
-    s2 = math.sin(math.radians(lat_deg)) ** 2
-    return _A / math.sqrt(1.0 - _E2 * s2) * math.cos(math.radians(lat_deg)) * math.pi / 180.0
 
 
 def points_of(path) -> np.ndarray:

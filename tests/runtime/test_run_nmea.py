@@ -11,6 +11,7 @@ import time
 
 from fake_autopilot import WAYPOINTS, FakeAutopilot, free_udp_port
 from nmea_sentences import gga, hdt
+
 from usvgnc.geo.geodesy import ned_to_geodetic
 from usvgnc.runtime.config import parse_run_config
 from usvgnc.runtime.loop import Runtime

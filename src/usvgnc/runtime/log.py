@@ -32,7 +32,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import struct
 import threading
 import time
@@ -54,6 +53,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from mcap.writer import CompressionType, Writer
 
 import usvgnc
+from usvgnc._toml import toml_document
 from usvgnc.errors import ConfigError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.geo.geodesy import ned_to_geodetic
@@ -672,44 +672,6 @@ def path_of_message(msg: Mapping[str, Any]) -> Path:
     return Path(msg["s"], msg["x"], msg["y"], msg["psi_f"], msg["c_c"])
 
 
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else json.dumps(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)   # inf, -inf and nan are TOML too
-    if isinstance(value, str):
-        return json.dumps(value)   # a JSON string is a TOML basic string
-    if isinstance(value, os.PathLike):
-        return json.dumps(os.fspath(value))
-    if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{_toml_key(str(k))} = {_toml_value(v)}"
-                               for k, v in value.items() if v is not None) + "}"
-    if isinstance(value, list | tuple | np.ndarray):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r} ({type(value).__name__}) in TOML")
-
-
-def _toml_table(table: Mapping, prefix: str, lines: list[str]) -> None:
-    values = [(k, v) for k, v in table.items() if v is not None and not isinstance(v, Mapping)]
-    tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
-    if prefix and (values or not tables):
-        lines.append(f"\n[{prefix}]")
-    lines.extend(f"{_toml_key(str(k))} = {_toml_value(v)}" for k, v in values)
-    for k, v in tables:
-        _toml_table(v, f"{prefix}.{_toml_key(str(k))}" if prefix else _toml_key(str(k)), lines)
-
-
 def scenario_toml(scenario: Scenario, source: str = "<scenario>") -> str:
     """The scenario of a run as TOML text.
 
@@ -726,10 +688,9 @@ def scenario_toml(scenario: Scenario, source: str = "<scenario>") -> str:
             same = False
         if same:
             return f"# scenario {source}\n" + file.read_text(encoding="utf-8")
-    lines = [f"# scenario {source}: every key, defaults filled in (written by usvgnc "
-             f"{usvgnc.__version__})"]
-    _toml_table(scenario.model_dump(), "", lines)
-    return "\n".join(lines) + "\n"
+    return toml_document(scenario.model_dump(), f"scenario {source}: every key, defaults "
+                                                f"filled in (written by usvgnc "
+                                                f"{usvgnc.__version__})")
 
 
 def _events(t: np.ndarray, mode: np.ndarray, leg: np.ndarray, direction: np.ndarray,
