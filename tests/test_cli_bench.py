@@ -18,6 +18,12 @@ def test_bench_json_has_the_contract_keys():
     assert set(data["batch_all_cores_steps_per_s_by_law"]) == {"lapierre", "los"}
     assert set(data["batch_all_cores_steps_per_s_by_plant"]) == {"charlie"}
     assert min(data["batch_all_cores_steps_per_s_by_law"].values()) > 0.0
+    for rate_hz in (10, 100):
+        loop = data[f"runtime_{rate_hz}hz"]
+        assert loop["periods"] >= rate_hz  # about 2 s of periods
+        assert 0.0 < loop["guidance_p50_ms"] <= loop["guidance_p99_ms"]
+        assert 0.0 < loop["step_p50_ms"] <= loop["step_p99_ms"]
+        assert loop["missed"] >= 0
 
 
 def test_bench_names_an_unknown_law():

@@ -58,3 +58,13 @@ def test_the_live_view_names_mode_errors_references_and_timing():
     for word in ("GUIDED, ARMED", "commanding", "yes (guided)", "y1 ", "u* 0.", "p99",
                  "missed 0", "run ended: duration_s = 0.35 s reached"):
         assert word in text, (word, text)
+
+
+def test_a_bad_link_url_is_one_line_exit_2(tmp_path):
+    (tmp_path / "m.waypoints").write_text(WAYPOINTS)
+    cfg, res = _run(tmp_path, '[link]\nmavlink = "udpin:127.0.0.1:99999"\n'
+                              '[mission]\nfile = "m.waypoints"\n')
+    assert res.exit_code == 2
+    assert res.output.strip().splitlines()[-1] == (
+        f"error: {cfg}: link.mavlink udpin:127.0.0.1:99999: port must be an integer in "
+        "1..65535 (got '99999')")

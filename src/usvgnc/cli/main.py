@@ -25,8 +25,11 @@ from usvgnc.cli._common import (
 from usvgnc.cli._common import fail as _fail
 from usvgnc.cli.campaign import register as _register_campaign
 from usvgnc.cli.compare import register as _register_compare
+from usvgnc.cli.replay import register as _register_replay
 from usvgnc.cli.reproduce import register as _register_reproduce
 from usvgnc.cli.run import register as _register_run
+from usvgnc.cli.serve import register as _register_serve
+from usvgnc.cli.sitl import register as _register_sitl
 from usvgnc.errors import USVError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -66,11 +69,16 @@ def simulate(
              "scenario's geodetic origin (geo.origin = lat, lon).")] = None,
     force: Annotated[bool, typer.Option(
         help="Write into a non-empty directory that usvgnc did not write.")] = False,
+    mcap: Annotated[Path | None, typer.Option(
+        "--mcap", metavar="FILE",
+        help="Also write the run as an MCAP log (the topics of a run on a vehicle, "
+             "for Foxglove and usvgnc replay).")] = None,
 ) -> None:
     """Simulate one run: trajectory (with columns.json: unit and meaning of each column),
     metrics.json and plot.png in --out."""
     from usvgnc.api import prepare
     from usvgnc.experiments.single import check_out_dir, output_options
+    from usvgnc.runtime.log import check_log_file
 
     try:
         if scenario is None:
@@ -80,18 +88,24 @@ def simulate(
             setup = prepare(scenario)
         output_options(fmt, every, track or (), setup.scenario.geodetic_origin, setup.source)
         check_out_dir(out, force)
+        if mcap is not None:
+            check_log_file(mcap)
         sc = setup.scenario
         if setup.needs_compile:
             console.print(COMPILE_NOTE)
         with console.status("Simulating..."):
             run = setup.run()
             run.save(out, format=fmt, every=every, track=track or (), force=force)
+            if mcap is not None:
+                run.save_mcap(mcap)
     except USVError as exc:
         _fail(str(exc))
     metrics = run.metrics
     written = [f"trajectory.{fmt}", "columns.json", "metrics.json", "plot.png",
                *(f"track.{t}" for t in dict.fromkeys(track or ()))]
     console.print(f"Wrote {', '.join(written)} in {out}", soft_wrap=True, highlight=False)
+    if mcap is not None:
+        console.print(f"Wrote the MCAP log {mcap}", soft_wrap=True, highlight=False)
     if metrics.get("nav_degraded_s"):
         err_console.print(
             f"warning: navigation degraded (no GPS fix for longer than "
@@ -114,8 +128,9 @@ def bench(
     ] = None,
 ) -> None:
     """Throughput of the closed loop: single vehicle, batch on 1 thread and all cores,
-    the per-step cost on a 1,000,000-point versus a 100-point path, and the batch on all
-    cores by guidance law and by plant. Takes a few minutes (--quick: less)."""
+    the per-step cost on a 1,000,000-point versus a 100-point path, the batch on all
+    cores by guidance law and by plant, and the latency of the real-time loop at 10 and
+    100 Hz. Takes a few minutes (--quick: less)."""
     import json
 
     from usvgnc.experiments.bench import run_benchmarks
@@ -129,6 +144,10 @@ def bench(
     with console.status("Benchmarking (each loop compiles on first use: about a minute "
                         "each the first time, cached afterwards)..."):
         result = run_benchmarks(vehicles, quick=quick, laws=law, plants=plant)
+    with console.status("Timing the real-time loop at 10 Hz and 100 Hz..."):
+        from usvgnc.runtime.bench import runtime_latency
+
+        result.update(runtime_latency(duration_s=2.0 if quick else 5.0))
     if json_out:
         print(json.dumps(result))
         return
@@ -139,6 +158,9 @@ def bench(
 _register_campaign(app)
 _register_compare(app)
 _register_reproduce(app)
+_register_sitl(app)
+_register_serve(app)
+_register_replay(app)
 _register_run(app)
 
 

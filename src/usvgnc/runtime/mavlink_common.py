@@ -10,6 +10,9 @@ no target has arrived for 3 s.
 from __future__ import annotations
 
 import os
+import socket
+
+from usvgnc.errors import ConfigError
 
 __all__ = [
     "GUIDED_TIMEOUT_S",
@@ -19,8 +22,10 @@ __all__ = [
     "MODE_MANUAL",
     "MODE_NAMES",
     "TYPE_MASK_VELOCITY_YAW_RATE",
+    "check_url",
     "connect",
     "mode_name",
+    "open_link",
 ]
 
 MODE_MANUAL = 0
@@ -52,3 +57,60 @@ def connect(url: str, *, source_system: int, source_component: int = 0):
 
     return mavutil.mavlink_connection(url, source_system=source_system,
                                       source_component=source_component, autoreconnect=True)
+
+
+_HOST_PORT_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
+_BINDING_SCHEMES = ("udpin", "udp", "tcpin")
+
+
+def check_url(url: str, what: str = "--mavlink") -> None:
+    """Refuse a URL pymavlink would fail on, before it opens a socket (it leaks the socket
+    when its own checks fail): ``scheme:host:port`` with a port in 1..65535, a host that
+    resolves and, for a listening link, an address that can be bound; otherwise a device
+    path that exists."""
+    scheme, sep, rest = url.partition(":")
+    if not sep or scheme not in _HOST_PORT_SCHEMES:
+        if not os.path.exists(url):
+            raise ConfigError(f"{what} {url}: not a connection URL (udpin:HOST:PORT, "
+                              "udpout:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT) nor an "
+                              "existing serial device")
+        return
+    host, sep, port_text = rest.rpartition(":")
+    if not sep or not host:
+        raise ConfigError(f"{what} {url}: expected {scheme}:HOST:PORT")
+    try:
+        port = int(port_text)
+    except ValueError:
+        port = -1
+    if not 1 <= port <= 65535:
+        raise ConfigError(f"{what} {url}: port must be an integer in 1..65535 "
+                          f"(got {port_text!r})")
+    kind = socket.SOCK_STREAM if scheme.startswith("tcp") else socket.SOCK_DGRAM
+    try:
+        socket.getaddrinfo(host, port, socket.AF_INET, kind)
+    except OSError as exc:
+        raise ConfigError(f"{what} {url}: unknown host {host!r} ({exc})") from None
+    if scheme in _BINDING_SCHEMES:
+        with socket.socket(socket.AF_INET, kind) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                probe.bind((host, port))
+            except OSError as exc:
+                raise ConfigError(f"{what} {url}: cannot listen on {host}:{port} "
+                                  f"({exc.strerror or exc})") from None
+
+
+def open_link(url: str, what: str = "--mavlink", *, source_system: int,
+              source_component: int = 0):
+    """:func:`connect` after :func:`check_url`; every failure is one ConfigError line
+    starting with ``what`` (the option or key that gave the URL)."""
+    if not isinstance(url, str) or not url.strip():
+        raise ConfigError(f"{what}: empty connection URL")
+    check_url(url, what)
+    try:
+        return connect(url, source_system=source_system, source_component=source_component)
+    except (OSError, ValueError, IndexError) as exc:
+        raise ConfigError(f"{what} {url}: cannot open the connection ({exc})") from None
+    except Exception as exc:  # pyserial's SerialException and the like: still bad input
+        raise ConfigError(f"{what} {url}: cannot open the connection "
+                          f"({type(exc).__name__}: {exc})") from None

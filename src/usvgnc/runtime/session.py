@@ -78,7 +78,7 @@ def run_session(config_file: str | FsPath, *, on_update=None, on_start=None) -> 
         link = cfg.link
         vehicle = stack.enter_context(MavlinkVehicle(
             link.mavlink, system_id=link.system_id, component_id=link.component_id,
-            target_system=link.target_system))
+            target_system=link.target_system, what=f"{config_file}: link.mavlink"))
         runtime = Runtime(cfg, vehicle, base_dir=base_dir, source=str(config_file),
                           nav_factory=_nmea_factory(cfg, stack), log=log,
                           supervisor=supervisor, on_update=on_update, config_text=text)

@@ -28,8 +28,8 @@ from usvgnc.runtime.mavlink_common import (
     MODE_GUIDED,
     MODE_HOLD,
     TYPE_MASK_VELOCITY_YAW_RATE,
-    connect,
     mode_name,
+    open_link,
 )
 
 __all__ = ["LinkError", "MavlinkVehicle", "VehicleSnapshot"]
@@ -94,13 +94,17 @@ class MavlinkVehicle:
         The vehicle's system id; 0 takes the first autopilot heard.
     clock : callable
         Monotonic clock (s); tests may pass their own.
+    what : str
+        Names the URL's origin in the one-line error of a URL that cannot be opened.
     """
 
     def __init__(self, url: str, *, system_id: int = 254, component_id: int = 191,
-                 target_system: int = 0, clock=time.monotonic) -> None:
+                 target_system: int = 0, clock=time.monotonic,
+                 what: str = "link.mavlink") -> None:
         self.url = url
         self._clock = clock
-        self._conn = connect(url, source_system=system_id, source_component=component_id)
+        self._conn = open_link(url, what, source_system=system_id,
+                               source_component=component_id)
         self._mav = self._conn.mav
         self._send_lock = threading.Lock()
         self._state_lock = threading.Lock()
