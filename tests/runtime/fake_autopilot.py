@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -24,13 +23,6 @@ WAYPOINTS = """QGC WPL 110
 3\t0\t3\t16\t0\t0\t0\t0\t44.401000\t8.931500\t0\t1
 """
 """A QGC WPL 110 mission: home, then three waypoints (a leg north, a leg east)."""
-
-
-def free_udp_port() -> int:
-    """A UDP port nobody listens on now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass

@@ -3,7 +3,8 @@ live view shows what an operator needs."""
 
 from __future__ import annotations
 
-from fake_autopilot import WAYPOINTS, free_udp_port
+from fake_autopilot import WAYPOINTS
+from mavlink_peers import free_port
 from typer.testing import CliRunner
 
 from usvgnc.cli.main import app
@@ -26,7 +27,7 @@ def test_unknown_key_is_one_line_exit_2(tmp_path):
 
 
 def test_missing_mission_file_fails_before_waiting_for_the_vehicle(tmp_path):
-    port = free_udp_port()
+    port = free_port()
     cfg, res = _run(tmp_path, f'[link]\nmavlink = "udpin:127.0.0.1:{port}"\n'
                               '[mission]\nfile = "nowhere.waypoints"\n')
     assert res.exit_code == 2
@@ -37,7 +38,7 @@ def test_missing_mission_file_fails_before_waiting_for_the_vehicle(tmp_path):
 
 def test_a_silent_link_exits_1_with_one_line(tmp_path):
     (tmp_path / "m.waypoints").write_text(WAYPOINTS)
-    port = free_udp_port()
+    port = free_port()
     _cfg, res = _run(tmp_path, f'[link]\nmavlink = "udpin:127.0.0.1:{port}"\n'
                                'heartbeat_wait_s = 0.3\n[mission]\nfile = "m.waypoints"\n')
     assert res.exit_code == 1

@@ -9,7 +9,8 @@ import socket
 import threading
 import time
 
-from fake_autopilot import WAYPOINTS, FakeAutopilot, free_udp_port
+from fake_autopilot import WAYPOINTS, FakeAutopilot
+from mavlink_peers import free_port
 from nmea_sentences import gga, hdt
 
 from usvgnc.geo.geodesy import ned_to_geodetic
@@ -58,8 +59,8 @@ class _NmeaTalker:
 def test_nmea_navigation_drives_the_guidance_and_its_silence_asks_for_hold(tmp_path):
     mission = tmp_path / "mission.waypoints"
     mission.write_text(WAYPOINTS)
-    port = free_udp_port()
-    nmea_port = free_udp_port()
+    port = free_port()
+    nmea_port = free_port()
     cfg = parse_run_config({
         "link": {"mavlink": f"udpin:127.0.0.1:{port}", "heartbeat_wait_s": 10},
         "mission": {"file": str(mission)},

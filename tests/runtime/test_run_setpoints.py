@@ -13,7 +13,8 @@ import threading
 import time
 
 import pytest
-from fake_autopilot import WAYPOINTS, FakeAutopilot, free_udp_port
+from fake_autopilot import WAYPOINTS, FakeAutopilot
+from mavlink_peers import free_port
 
 from usvgnc.runtime.config import parse_run_config
 from usvgnc.runtime.loop import Runtime
@@ -28,7 +29,7 @@ NAV_TIMEOUT_S = 1.0
 def session(tmp_path):
     mission = tmp_path / "mission.waypoints"
     mission.write_text(WAYPOINTS)
-    port = free_udp_port()
+    port = free_port()
     cfg = parse_run_config({
         "link": {"mavlink": f"udpin:127.0.0.1:{port}", "heartbeat_wait_s": 10},
         "mission": {"file": str(mission), "turn_radius_m": 10.0},

@@ -252,7 +252,8 @@ class Runtime:
         self.emit("/meta", {
             "t": self.t(), "version": __version__, "source": "run",
             "law": self.cfg.guidance.law, "plant": self.cfg.vehicle.model,
-            "rate_hz": self.cfg.runtime.rate_hz, "origin_lat_deg": self.origin[0],
+            "rate_hz": self.cfg.runtime.rate_hz / self._time_scale,  # per vehicle second
+            "origin_lat_deg": self.origin[0],
             "origin_lon_deg": self.origin[1],
             "start_unix_s": time.time() - (self.clock() - self._t0),
             "config": self.config_text})

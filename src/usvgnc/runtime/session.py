@@ -9,7 +9,11 @@ from pathlib import Path as FsPath
 from usvgnc.runtime.config import load_run_config
 from usvgnc.runtime.loop import NmeaNavigation, RunSummary, Runtime
 
-__all__ = ["log_path", "nmea_navigation", "run_session"]
+__all__ = ["LOG_FLUSH_S", "log_path", "nmea_navigation", "run_session"]
+
+LOG_FLUSH_S = 0.5
+"""The run's log reaches the disk this often (s): a crash loses at most about this much,
+well inside the second the log contract promises."""
 
 
 def log_path(cfg, base_dir: FsPath) -> FsPath | None:
@@ -68,7 +72,7 @@ def run_session(config_file: str | FsPath, *, on_update=None, on_start=None) -> 
         if file is not None:
             from usvgnc.runtime.log import LogWriter
 
-            log = stack.enter_context(LogWriter(file))
+            log = stack.enter_context(LogWriter(file, flush_s=LOG_FLUSH_S))
         supervisor = None
         if cfg.supervise is not None:
             from usvgnc.runtime.supervise import SupervisorLink
