@@ -88,5 +88,11 @@ def test_bench_table_of_a_real_quick_run():
             "path length ratio", "law lapierre", "plant charlie"} <= set(rows)
     assert "1 vehicle at once" in rows["batch, 1 thread"][2]
     for label, (value, unit, _) in rows.items():
+        if label.endswith("missed"):  # deadlines of the real-time loop: may be none
+            assert int(value) >= 0 and unit == "deadlines", label
+            continue
         assert float(value) > 0.0, label
-        assert unit in ("million steps/s", "x", "ns"), label
+        assert unit in ("million steps/s", "x", "ns", "ms"), label
+    for rate in ("10hz", "100hz"):
+        assert float(rows[f"loop {rate} guidance p50"][0]) <= float(
+            rows[f"loop {rate} guidance p99"][0])

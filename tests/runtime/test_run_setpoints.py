@@ -110,3 +110,60 @@ def test_setpoints_only_in_guided_and_armed_at_the_rate_and_hold_on_stale_nav(se
                                 time.monotonic()) == []
     assert any(kind == "failsafe" for _t, kind, _d in runtime.summary.events)
     assert not errors
+
+
+def test_a_lost_link_stops_the_targets_and_asks_for_hold_within_a_second(session):
+    runtime, ap, errors = session
+    _wait_until(lambda: runtime.guidance is not None and runtime.summary.steps > 3, 15.0)
+    ap.set_state(mode=MODE_GUIDED, armed=True)
+    _wait_until(lambda: len(ap.setpoints) > 5, 5.0)
+    ap.send_heartbeat = False  # the autopilot falls silent (telemetry still flows)
+    t_silent = time.monotonic()
+    timeout_s = runtime.cfg.link.link_timeout_s
+    t_hold = _wait_until(lambda: any(m == MODE_HOLD and t >= t_silent
+                                     for t, m in ap.mode_requests), timeout_s + 3.0)
+    assert t_hold - t_silent <= timeout_s + 0.5 + 1.0  # last heartbeat up to 0.5 s earlier
+    assert ap.setpoints_between(t_silent + timeout_s + 2.0 / RATE_HZ, time.monotonic()) == []
+    assert any(kind == "failsafe" and "link lost" in d
+               for _t, kind, d in runtime.summary.events)
+    assert not errors
+
+
+def test_ctrl_c_asks_for_hold_and_closes_the_log(tmp_path):
+    """``usvgnc run`` as a process: SIGINT while commanding -> HOLD requested, the MCAP
+    log finished (footer written), exit 130 with one line."""
+    import signal
+    import subprocess
+    import sys
+
+    from usvgnc.runtime.log import read_log
+
+    (tmp_path / "mission.waypoints").write_text(WAYPOINTS)
+    port = free_port()
+    config = tmp_path / "run.toml"
+    config.write_text(f'[link]\nmavlink = "udpin:127.0.0.1:{port}"\n'
+                      '[mission]\nfile = "mission.waypoints"\n'
+                      '[runtime]\nlive = false\n[log]\nmcap = "run.mcap"\n')
+    ap = FakeAutopilot(port)
+    ap.set_state(mode=MODE_GUIDED, armed=True)
+    proc = subprocess.Popen([sys.executable, "-m", "usvgnc.cli.main", "run", str(config)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_until(lambda: len(ap.setpoints) >= 10, 60.0)
+        t_int = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _out, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        ap.close()
+    assert proc.returncode == 130
+    assert err.strip().splitlines()[-1] == (
+        "error: interrupted: asked the vehicle for HOLD, log closed")
+    assert any(m == MODE_HOLD and t >= t_int for t, m in ap.mode_requests)
+    log = read_log(tmp_path / "run.mcap")
+    assert log.complete and not log.problems()
+    details = [e["detail"] for e in log.messages["/event"]]
+    assert "asked for HOLD on exit" in details
+    assert any("interrupted" in d for d in details)

@@ -8,8 +8,9 @@ ground station (pymavlink, MAVProxy) beside them: the whole chain a boat would r
   "vehicle"`` downloads and follows it; ``kill -9`` of the run mid-mission leaves a log
   that opens and lacks at most the last second.
 
-The boat runs 5x faster than the wall clock (``--speedup 5``, the runtime's ``time_scale``
-5) so that two minutes of mission take about 25 s.
+The boat runs 8x faster than the wall clock (``--speedup 8``, the runtime's ``time_scale``
+8, guidance and telemetry at 80 Hz of wall clock: 10 Hz of boat time) so that two minutes
+of mission take about 15 s.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from usvgnc.runtime.log import read_log
 from usvgnc.runtime.mavlink_common import MODE_HOLD
 from usvgnc.runtime.replay import replay_log
 
-SPEEDUP = 5
+SPEEDUP = 8
 ORIGIN = (44.40, 8.93)
 _M_PER_DEG_LAT = 111_132.0  # near 44 deg N: enough to place waypoints 40 m apart
 _M_PER_DEG_LON = 111_132.0 * math.cos(math.radians(ORIGIN[0]))
@@ -81,7 +82,7 @@ end = "stop"
 [geo]
 origin = [{ORIGIN[0]}, {ORIGIN[1]}]
 [runtime]
-rate_hz = 50.0
+rate_hz = {10.0 * SPEEDUP}
 time_scale = {SPEEDUP}
 take_control = true
 live = false
@@ -94,7 +95,7 @@ def _start_sitl(tmp_path, *urls):
     scenario = tmp_path / "boat.toml"
     scenario.write_text(SCENARIO)
     args = [sys.executable, "-m", "usvgnc.cli.main", "sitl", str(scenario),
-            "--speedup", str(SPEEDUP), "--rate-hz", "50"]
+            "--speedup", str(SPEEDUP), "--rate-hz", str(10 * SPEEDUP)]
     for url in urls:
         args += ["--mavlink", url]
     return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,

@@ -99,12 +99,15 @@ def _count(n, word: str) -> str:
 
 def _runtime_rows(rate: str, v: dict) -> list[tuple[str, str, str, str]]:
     where = f"the real-time loop at {rate.replace('hz', ' Hz')}, {v['periods']} periods"
+    step = "deadline to the end of the period's work"
+    guidance = "the compiled guidance step alone"
     return [
-        (f"loop {rate} step p50 / p99", f"{v['step_p50_ms']:.3f} / {v['step_p99_ms']:.3f}",
-         "ms", f"{where}: deadline to the end of the period's work"),
-        (f"loop {rate} guidance p50 / p99",
-         f"{v['guidance_p50_ms']:.3f} / {v['guidance_p99_ms']:.3f}", "ms",
-         f"{where}: the compiled guidance step alone"),
+        (f"loop {rate} step p50", f"{v['step_p50_ms']:.3f}", "ms", f"{where}: {step}"),
+        (f"loop {rate} step p99", f"{v['step_p99_ms']:.3f}", "ms", f"{where}: {step}"),
+        (f"loop {rate} guidance p50", f"{v['guidance_p50_ms']:.3f}", "ms",
+         f"{where}: {guidance}"),
+        (f"loop {rate} guidance p99", f"{v['guidance_p99_ms']:.3f}", "ms",
+         f"{where}: {guidance}"),
         (f"loop {rate} missed", f"{v['missed']}", "deadlines", where),
     ]
 
