@@ -6,7 +6,8 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "src" / "usvgnc"
 
 LAYER = {
-    "errors": 0, "_jit": 0, "_toml": 0, "_rows": 0, "_dispatch": 0, "_validation": 0, "geo": 1, "paths": 2,
+    "errors": 0, "_jit": 0, "_toml": 0, "_rows": 0, "_dispatch": 0, "_validation": 0,
+    "geo": 1, "paths": 2,
     "guidance": 3, "control": 3, "vehicles": 3,
     "navigation": 4, "sim": 5, "metrics": 6, "viz": 7, "experiments": 8, "runtime": 8.2,
     "api": 8.5, "web": 8.7, "cli": 9,
