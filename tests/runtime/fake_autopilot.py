@@ -52,6 +52,7 @@ class FakeAutopilot:
         self.mode = 0
         self.armed = False
         self.send_position = True
+        self.obey_mode_requests = True
         self.send_heartbeat = True
         self.x = self.y = 0.0
         self.psi = psi0
@@ -112,10 +113,12 @@ class FakeAutopilot:
                     self._vx, self._r, self._last_target = msg.vx, msg.yaw_rate, now
             elif kind == "SET_MODE":
                 self.mode_requests.append((now, int(msg.custom_mode)))
-                self.mode = int(msg.custom_mode)
+                if self.obey_mode_requests:
+                    self.mode = int(msg.custom_mode)
             elif kind == "COMMAND_LONG" and msg.command == M.MAV_CMD_DO_SET_MODE:
                 self.mode_requests.append((now, int(msg.param2)))
-                self.mode = int(msg.param2)
+                if self.obey_mode_requests:
+                    self.mode = int(msg.param2)
 
     def _move(self, dt: float, now: float) -> None:
         with self._lock:

@@ -117,6 +117,7 @@ def test_a_lost_link_stops_the_targets_and_asks_for_hold_within_a_second(session
     _wait_until(lambda: runtime.guidance is not None and runtime.summary.steps > 3, 15.0)
     ap.set_state(mode=MODE_GUIDED, armed=True)
     _wait_until(lambda: len(ap.setpoints) > 5, 5.0)
+    ap.obey_mode_requests = False  # the HOLD requests will not reach it
     ap.send_heartbeat = False  # the autopilot falls silent (telemetry still flows)
     t_silent = time.monotonic()
     timeout_s = runtime.cfg.link.link_timeout_s
@@ -126,6 +127,18 @@ def test_a_lost_link_stops_the_targets_and_asks_for_hold_within_a_second(session
     assert ap.setpoints_between(t_silent + timeout_s + 2.0 / RATE_HZ, time.monotonic()) == []
     assert any(kind == "failsafe" and "link lost" in d
                for _t, kind, d in runtime.summary.events)
+    # the link comes back with the vehicle still in GUIDED: no targets, HOLD asked again,
+    # until an operator has taken it out of GUIDED and selected GUIDED again
+    ap.send_heartbeat = True
+    t_back = time.monotonic()
+    time.sleep(1.5)
+    assert ap.setpoints_between(t_back, time.monotonic()) == []
+    assert any(m == MODE_HOLD and t >= t_back for t, m in ap.mode_requests)
+    ap.set_state(mode=MODE_MANUAL)
+    time.sleep(0.3)
+    t_guided = time.monotonic()
+    ap.set_state(mode=MODE_GUIDED)
+    _wait_until(lambda: ap.setpoints_between(t_guided, time.monotonic()), 2.0)
     assert not errors
 
 

@@ -332,6 +332,7 @@ class Runtime:
             self._failsafe_hold(reason, now)
         else:
             self._failsafe = None
+            reason = self._after_failsafe(snap, reason, now)
         if reading is not None:
             self.emit("/navigation", self._navigation_message(t, reading))
         sent = False
@@ -366,6 +367,20 @@ class Runtime:
             return "mission_done"
         return "guided"
 
+    def _after_failsafe(self, snap, reason: str, now: float) -> str:
+        """Once a failsafe has asked for HOLD, commanding waits until the vehicle has been
+        seen out of GUIDED: an operator's selection of GUIDED, not a link that came back,
+        resumes it. Meanwhile HOLD is asked for again every second."""
+        if not self._hold_pending:
+            return reason
+        if snap.mode != MODE_GUIDED:
+            self._hold_pending = False
+            return reason
+        if now - self._last_hold_request >= _HOLD_REPEAT_S:
+            self.vehicle.request_hold()
+            self._last_hold_request = now
+        return "failsafe_hold"
+
     def _failsafe_hold(self, reason: str, now: float) -> None:
         """Stale navigation or a lost link while we were commanding: ask for HOLD at once,
         and every second while the vehicle stays in GUIDED (or cannot be heard). A vehicle
@@ -374,8 +389,8 @@ class Runtime:
         snap = self.vehicle.snapshot()
         if self._failsafe != reason:
             self._failsafe = reason
-            self._hold_pending = self._commanding
-            if self._hold_pending:
+            self._hold_pending = self._hold_pending or self._commanding
+            if self._commanding:
                 self.event("failsafe", {"link_lost": "link lost", "stale_nav":
                                         "navigation stale"}[reason] + ": asking for HOLD")
         if reason == "stale_nav" and snap.mode != MODE_GUIDED:
