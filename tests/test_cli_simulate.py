@@ -143,3 +143,11 @@ def test_the_summary_gives_units_and_meanings(tmp_path):
     assert cells[:3] == ["max_abs_y1_m", f"{metrics['max_abs_y1_m']:.3f}", "m"]
     assert "cross-track" in cells[3]
     assert "distance_over_ground_m" in res.output
+
+
+def test_a_file_name_with_an_emoji_code_is_printed_as_it_is(tmp_path):
+    name = tmp_path / "a:x:b.toml"
+    res = CliRunner().invoke(app, ["simulate", str(name), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert f"{name}: file not found" in res.output
+    assert "\N{CROSS MARK}" not in res.output

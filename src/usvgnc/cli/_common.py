@@ -11,8 +11,10 @@ from rich.text import Text
 __all__ = ["BENCH_NOTE", "COMPILE_NOTE", "bench_rows", "console", "err_console", "fail",
            "figures_table", "run_rows"]
 
-console = Console()
-err_console = Console(stderr=True)
+console = Console(emoji=False)
+err_console = Console(stderr=True, emoji=False)
+"""No emoji codes: a file named ``a:x:b.toml`` prints as it is (rich's ``:x:`` is an emoji,
+even with ``markup=False``)."""
 
 COMPILE_NOTE = "Compiling kernels: about a minute the first time, cached afterwards."
 """Said before a run that compiles the closed loop (numba), so a first wait is explained."""
