@@ -32,7 +32,6 @@ import numpy as np
 from usvgnc._jit import borrowing_kernel, standalone_kernel
 from usvgnc.control.contract import plant_control
 from usvgnc.errors import PathError
-from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.mission import MODE_STOP, initial_guidance_state
 from usvgnc.paths import builders
 from usvgnc.paths.core import Path
@@ -44,8 +43,14 @@ from usvgnc.sim.scenario import (
     parse_scenario,
     read_toml,
 )
-from usvgnc.sim.simulate import build_sim, controller_params, path_arrays_for, vehicle_params
-from usvgnc.vehicles.plant import PLANTS, plant_actuate, plant_columns, plant_step
+from usvgnc.sim.simulate import (
+    build_sim,
+    controller_params,
+    initial_vehicle_state,
+    path_arrays_for,
+    vehicle_params,
+)
+from usvgnc.vehicles.plant import plant_actuate, plant_columns, plant_step
 
 __all__ = [
     "DEFAULT_ORIGIN",
@@ -317,12 +322,7 @@ def load_autopilot(scenario: str | FsPath | dict | None = None) -> Autopilot:
     path = build_path(sc.path, base_dir, source)
     vp = vehicle_params(sc)
     cp = controller_params(sc, vp)
-    start = path.at(0.0)
-    ini = sc.initial
-    x = start.x if ini.x is None else ini.x
-    y = start.y if ini.y is None else ini.y
-    psi = start.psi_f if ini.psi_deg is None else wrap_angle(math.radians(ini.psi_deg))
-    veh = PLANTS[sc.vehicle.model].initial_state(vp, x, y, psi, ini.u)
+    veh = initial_vehicle_state(sc, path, vp)
     origin = sc.geodetic_origin or DEFAULT_ORIGIN
     radius = getattr(sc.path, "turn_radius", 10.0)
     return Autopilot(sc, source, base_dir, sc.vehicle.model, vp, cp, sc.simulation.dt,

@@ -43,8 +43,18 @@ from usvgnc.sim.kernel import (
 from usvgnc.sim.scenario import NavigationSection, Scenario, build_path
 from usvgnc.vehicles import PLANTS
 
-__all__ = ["SimResult", "build_sim", "mission_params", "n_rows", "navigation_setup",
-           "path_arrays_for", "sensor_params", "simulate", "speed_params"]
+__all__ = [
+    "SimResult",
+    "build_sim",
+    "initial_vehicle_state",
+    "mission_params",
+    "n_rows",
+    "navigation_setup",
+    "path_arrays_for",
+    "sensor_params",
+    "simulate",
+    "speed_params",
+]
 
 _END_CODES = {"stop": END_STOP, "circle": END_CIRCLE, "reverse": END_REVERSE, "loop": END_LOOP}
 
@@ -181,6 +191,17 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
     return sp, path, initial_state(sc, path, vp, law, nav_params), noise
 
 
+def initial_vehicle_state(sc: Scenario, path: Path, vp):
+    """The plant's state at t = 0: the scenario's ``[initial]`` pose and surge, the pose
+    defaulting to the path start and its tangent."""
+    start = path.at(0.0)
+    ini = sc.initial
+    x = start.x if ini.x is None else ini.x
+    y = start.y if ini.y is None else ini.y
+    psi = start.psi_f if ini.psi_deg is None else wrap_angle(math.radians(ini.psi_deg))
+    return PLANTS[sc.vehicle.model].initial_state(vp, x, y, psi, ini.u)
+
+
 def initial_state(sc: Scenario, path: Path, vp, law, nav_params) -> SimState:
     """Initial state: scenario values, defaulting to the path start and its tangent.
 
@@ -188,12 +209,8 @@ def initial_state(sc: Scenario, path: Path, vp, law, nav_params) -> SimState:
     ideal navigation the filter never runs and never reads its state: every such run
     carries the same unused filter prior (at the origin).
     """
-    start = path.at(0.0)
-    ini = sc.initial
-    x = start.x if ini.x is None else ini.x
-    y = start.y if ini.y is None else ini.y
-    psi = start.psi_f if ini.psi_deg is None else wrap_angle(math.radians(ini.psi_deg))
-    veh = PLANTS[sc.vehicle.model].initial_state(vp, x, y, psi, ini.u)
+    veh = initial_vehicle_state(sc, path, vp)
+    x, y, psi, ini = veh.x, veh.y, veh.psi, sc.initial
     gui = initial_guidance_state(law, path.project(x, y))
     nav = initial_nav_state(nav_params, x, y, psi, ini.u) if sc.navigation.mode == "ekf" \
         else _idle_nav_state(nav_params)
