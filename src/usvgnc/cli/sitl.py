@@ -67,7 +67,7 @@ def sitl(
     try:
         vehicle.run(duration)
     except KeyboardInterrupt:
-        pass
+        pass  # Ctrl-C is how a SITL is stopped: close the links below and exit 0
     finally:
         signal.signal(signal.SIGTERM, previous)
         vehicle.close()

@@ -475,7 +475,7 @@ def _find_chunk(data: bytes, start: int) -> int | None:
                     _chunk_records(data[p + 9:p + 9 + length])
                     return p
                 except _DamagedRecordError:
-                    pass
+                    pass  # not a chunk after all: keep scanning for the next one
         p = data.find(op, p + 1)
     return None
 

@@ -47,7 +47,7 @@ class SupervisorLink:
                     self._out.get_nowait()
                     self.dropped += 1
                 except queue.Empty:
-                    pass
+                    pass  # the sender thread emptied it meanwhile: put again
 
     def commands(self) -> list[dict]:
         """The operator's commands received since the last call."""
@@ -88,7 +88,7 @@ class SupervisorLink:
                     text = ws.recv(timeout=0)
                     self._receive(text)
             except TimeoutError:
-                pass
+                pass  # nothing from the server this turn
 
     def _receive(self, text) -> None:
         try:
