@@ -22,6 +22,9 @@ from usvgnc.runtime.mavlink_common import MODE_GUIDED, MODE_HOLD, MODE_MANUAL
 from usvgnc.runtime.vehicle import MavlinkVehicle
 
 RATE_HZ = 10.0
+STARTUP_S = 180.0
+"""Time for the run's first periods: with a cold numba cache it compiles its guidance
+kernel first (the timed checks start after it)."""
 NAV_TIMEOUT_S = 1.0
 
 
@@ -67,7 +70,8 @@ def _wait_until(cond, timeout_s: float) -> float:
 
 def test_setpoints_only_in_guided_and_armed_at_the_rate_and_hold_on_stale_nav(session):
     runtime, ap, errors = session
-    _wait_until(lambda: runtime.guidance is not None and runtime.summary.steps > 3, 15.0)
+    _wait_until(lambda: runtime.guidance is not None and runtime.summary.steps > 3,
+                STARTUP_S)
     # disarmed, MANUAL: nothing
     time.sleep(0.6)
     ap.set_state(mode=MODE_HOLD, armed=True)  # armed, but not GUIDED: nothing
@@ -114,7 +118,8 @@ def test_setpoints_only_in_guided_and_armed_at_the_rate_and_hold_on_stale_nav(se
 
 def test_a_lost_link_stops_the_targets_and_asks_for_hold_within_a_second(session):
     runtime, ap, errors = session
-    _wait_until(lambda: runtime.guidance is not None and runtime.summary.steps > 3, 15.0)
+    _wait_until(lambda: runtime.guidance is not None and runtime.summary.steps > 3,
+                STARTUP_S)
     ap.set_state(mode=MODE_GUIDED, armed=True)
     _wait_until(lambda: len(ap.setpoints) > 5, 5.0)
     ap.obey_mode_requests = False  # the HOLD requests will not reach it

@@ -96,7 +96,7 @@ def test_the_loop_follows_a_new_path_and_stops_on_the_operators_command(server):
     try:
         _wait(link.connected.is_set)
         thread.start()
-        _wait(lambda: runtime.summary.steps > 2)
+        _wait(lambda: runtime.summary.steps > 2, 180.0)  # a cold cache compiles first
         server.to_send.append({"command": "path", "origin": None, "path": {
             "kind": "line", "points": [[0.0, 0.0], [0.0, 300.0]]}})
         _wait(lambda: any(k == "path" for _t, k, _d in runtime.summary.events))
