@@ -75,6 +75,19 @@ _BENCH_FIGURES = {
                                    "simulator"),
     "per_step_1e6_point_path_ns": ("step, 1e6-point path", "one step of the single "
                                    "simulator on a 1,000,000-point path"),
+    "batch_ekf_1thread_steps_per_s": ("batch EKF, 1 thread", "the batch on one thread with "
+                                      "EKF navigation (GPS, compass and gyro simulated)"),
+    "batch_ekf_all_cores_steps_per_s": ("batch EKF, all threads", "the EKF batch on "
+                                        "{threads}"),
+    "ekf_step_ns": ("EKF step", "one closed-loop step with EKF navigation (1-thread batch)"),
+    "ekf_navigation_step_ns": ("  navigation part", "sensors, EKF predict and updates of one "
+                               "step"),
+    "ekf_rest_of_step_ns": ("  rest of the step", "guidance, control, dynamics and metrics "
+                            "of one EKF step"),
+    "ekf_predict_ns": ("  EKF predict", "one prediction of the filter"),
+    "ekf_update_gps_ns": ("  EKF GPS update", "one GPS fix fused"),
+    "ekf_update_compass_ns": ("  EKF compass update", "one compass reading fused"),
+    "ekf_update_gyro_ns": ("  EKF gyro update", "one gyro reading fused"),
 }
 _BENCH_GROUPS = {
     "batch_all_cores_steps_per_s_by_law": ("law {}", "the batch on all threads, this "
@@ -83,8 +96,8 @@ _BENCH_GROUPS = {
                                              "paper's law on this plant"),
 }
 BENCH_NOTE = ("Throughput of the whole closed loop (path query, guidance, speed adaptation, "
-              "controllers, dynamics; ideal navigation). A step advances one vehicle by "
-              "dt = 0.1 s.")
+              "controllers, dynamics; ideal navigation unless a row says EKF). A step "
+              "advances one vehicle by dt = 0.1 s.")
 
 
 def _bench_value(key: str, value: float) -> tuple[str, str]:

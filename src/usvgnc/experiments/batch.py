@@ -1,8 +1,9 @@
 """Batched closed-loop simulation: N vehicles in one compiled, thread-parallel call.
 
 Every vehicle has its own parameters, initial state, duration and path. Each runs the very
-same step as the single-vehicle simulator (:func:`usvgnc.sim.kernel.closed_loop_step`, or
-with ideal navigation :func:`~usvgnc.sim.kernel.ideal_navigation` then
+same step as the single-vehicle simulator
+(:func:`usvgnc.sim.kernel.closed_loop_step_owned`, or with ideal navigation
+:func:`~usvgnc.sim.kernel.ideal_navigation` then
 :func:`~usvgnc.sim.kernel.after_navigation`) and folds
 its records into the run metrics on the fly (:func:`usvgnc.metrics.basic.accumulate`), so
 no trajectory is kept unless asked for. Vehicles are independent: the result of one never
@@ -44,8 +45,9 @@ from usvgnc.sim.kernel import (
     COLUMNS,
     NAV_IDEAL,
     after_navigation,
-    closed_loop_step,
+    closed_loop_step_owned,
     ideal_navigation,
+    own_navigation,
     record_ekf,
     record_ideal,
 )
@@ -56,11 +58,13 @@ __all__ = ["BatchGroup", "BatchInput", "accumulate_batch", "batch_metrics", "bui
            "record_batch", "run_batch", "run_built_batch"]
 
 
-@standalone_kernel
+@borrowing_kernel
 def _run_ekf(sp, path, noise, st, n_steps, band, acc):
-    """One EKF vehicle for ``n_steps``, its records folded into ``acc``."""
+    """One EKF vehicle for ``n_steps``, its records folded into ``acc``; ``st`` must own
+    its latency buffer (:func:`~usvgnc.sim.kernel.own_navigation`), which the run
+    overwrites. No reference counting (nothing is allocated)."""
     for _ in range(n_steps):
-        st, rec = closed_loop_step(sp, path, noise, st)
+        st, rec = closed_loop_step_owned(sp, path, noise, st)
         acc = accumulate(acc, rec, band)
     return acc
 
@@ -95,8 +99,8 @@ def _run_lists(picks, rows, params, noises, states, paths, path_index, n_steps, 
     """EKF vehicles: like :func:`_run_rows` with the records in typed lists."""
     for j in picks:
         i = rows[j]
-        acc = _run_ekf(params[j], paths[path_index[i]], noises[j], states[j], n_steps[i],
-                       band, initial_accumulator())
+        acc = _run_ekf(params[j], paths[path_index[i]], noises[j], own_navigation(states[j]),
+                       n_steps[i], band, initial_accumulator())
         store_row(acc, acc_rows[i])
 
 

@@ -2,7 +2,9 @@
 
 Every figure is vehicle-steps per second of the full closed loop: path query, guidance,
 speed adaptation, dynamic controllers and RK4 dynamics, with ideal navigation; the paper's
-law on Charlie, and by law (on Charlie) and by plant (with the paper's law).
+law on Charlie, and by law (on Charlie) and by plant (with the paper's law). The same mix
+with EKF navigation (simulated GPS, compass and gyro, the filter in the loop) is timed
+too, with the cost of one step split into its parts (:func:`ekf_breakdown`).
 """
 
 from __future__ import annotations
@@ -13,36 +15,57 @@ import time
 import numba
 import numpy as np
 
+from usvgnc._jit import borrowing_kernel, standalone_kernel
 from usvgnc.experiments.batch import build_batch, run_built_batch
 from usvgnc.guidance import LAWS
+from usvgnc.navigation.ekf import (
+    ICE,
+    ICN,
+    IPSI,
+    IR,
+    IX,
+    IY,
+    ekf_predict_compact,
+    ekf_update_compass_compact,
+    ekf_update_gps_compact,
+    ekf_update_gyro_compact,
+)
+from usvgnc.navigation.step import navigation_step_in_place, own_nav_state
 from usvgnc.paths.core import Path
-from usvgnc.sim.kernel import allocate_record, run_closed_loop
+from usvgnc.sim.kernel import COLUMNS, allocate_record, run_closed_loop
 from usvgnc.sim.scenario import parse_scenario
 from usvgnc.sim.simulate import build_sim, path_arrays_for
 from usvgnc.vehicles import PLANTS
+from usvgnc.vehicles.charlie import VehicleState
 
-__all__ = ["run_benchmarks"]
+__all__ = ["batch_steps_per_s", "ekf_breakdown", "run_benchmarks"]
 
 _DURATION_S = 300.0
 _DT = 0.1
 
 
 def _scenario(i: int, duration: float = _DURATION_S, law: str = "lapierre",
-              plant: str = "charlie"):
+              plant: str = "charlie", ekf: bool = False):
     """A varied but deterministic approach to the paper's bell path (the paper's law on
-    Charlie unless ``law`` and ``plant`` say otherwise)."""
+    Charlie unless ``law`` and ``plant`` say otherwise); ``ekf``: on the filter's estimates
+    from the default sensors, sensor noise seeded by ``i``."""
     guidance = {"law": law}
     if law == "lapierre":
         guidance["psi_a_deg"] = 30.0 + (i % 61)
-    return parse_scenario({
+    simulation = {"duration": duration, "dt": _DT}
+    spec = {
         "vehicle": {"model": plant},
         "path": {"kind": "bell", "variant": "paper"},
         "initial": {"x": -20.0 + (i % 7), "y": -25.0 + (i % 11), "psi_deg": 40.0 + i % 40},
         "guidance": guidance,
         "speed": {"adaptation": bool(i % 2)},
         "mission": {"end": "circle"},
-        "simulation": {"duration": duration, "dt": _DT},
-    })
+        "simulation": simulation,
+    }
+    if ekf:
+        spec["navigation"] = {"mode": "ekf"}
+        simulation["seed"] = i
+    return parse_scenario(spec)
 
 
 def _best_of(fn, repeats: int) -> float:
@@ -66,9 +89,11 @@ def single_steps_per_s(repeats: int = 5) -> float:
 
 
 def batch_steps_per_s(n_vehicles: int, threads: int | None, repeats: int = 3,
-                      law: str = "lapierre", plant: str = "charlie") -> float:
-    """Batched closed loop, metrics folded online, on ``threads`` threads."""
-    distinct = build_batch([_scenario(i, law=law, plant=plant)
+                      law: str = "lapierre", plant: str = "charlie",
+                      ekf: bool = False) -> float:
+    """Batched closed loop, metrics folded online, on ``threads`` threads (``ekf``: on the
+    filter's estimates; 64 distinct vehicles at most, repeated)."""
+    distinct = build_batch([_scenario(i, law=law, plant=plant, ekf=ekf)
                             for i in range(min(n_vehicles, 64))])
     batch = distinct.take(np.arange(n_vehicles) % len(distinct))
     run_built_batch(distinct.take(np.arange(min(2, len(distinct)))), threads)  # warm
@@ -122,6 +147,73 @@ def by_law_and_plant(n_batch: int, threads: int, repeats: int, laws=None,
     return by_law, by_plant
 
 
+@standalone_kernel
+def _navigation_loop(nav_params, nav_state, truth, noise, dt):
+    """The navigation step of the closed loop
+    (:func:`~usvgnc.navigation.step.navigation_step_in_place`) over recorded true states,
+    as the EKF loops run it: on a private copy of the state, without reference counting."""
+    return _navigation_loop_owned(nav_params, own_nav_state(nav_state), truth, noise, dt)
+
+
+@borrowing_kernel
+def _navigation_loop_owned(nav_params, nav_state, truth, noise, dt):
+    acc = 0.0
+    for k in range(truth.shape[0]):
+        veh = VehicleState(truth[k, 0], truth[k, 1], truth[k, 2], truth[k, 3], truth[k, 4],
+                           truth[k, 5], truth[k, 6], truth[k, 7])
+        nav_state, sol = navigation_step_in_place(nav_params, nav_state, veh, 0.0, 0.0,
+                                                  veh.n, veh.delta, k, noise, dt)
+        acc += sol.x
+    return acc
+
+
+@standalone_kernel
+def _filter_loop(p, st, which, n_calls, dt):
+    """``n_calls`` of one filter kernel on :class:`~usvgnc.navigation.ekf.CompactEkfState`
+    (0 predict, 1 GPS, 2 compass, 3 gyro), each measurement at the estimate (accepted)."""
+    acc = 0.0
+    for _ in range(n_calls):
+        if which == 0:
+            st = ekf_predict_compact(p, st, 1.0, 0.01, dt)
+        elif which == 1:
+            st, _ = ekf_update_gps_compact(p, st, st.xhat[IX], st.xhat[IY])
+        elif which == 2:
+            st, _ = ekf_update_compass_compact(p, st, st.xhat[IPSI])
+        else:
+            st, _ = ekf_update_gyro_compact(p, st, st.xhat[IR])
+        acc += st.xhat[ICN] + st.xhat[ICE]
+    return acc
+
+
+def ekf_breakdown(repeats: int = 3, n_calls: int = 200_000) -> dict:
+    """Cost of the parts of an EKF step, ns, one thread (best of ``repeats``).
+
+    ``navigation_step_ns``: the whole navigation step of the closed loop (sensors at 1 Hz
+    GPS, 10 Hz compass and gyro as in the batch mix, prediction, updates) over a recorded
+    closed-loop run; ``predict_ns``, ``update_gps_ns``, ``update_compass_ns``,
+    ``update_gyro_ns``: one call of each filter kernel on the compact state (loading and
+    storing it included; the navigation step loads and stores it once for all).
+    """
+    sc = _scenario(1, ekf=True)
+    sp, path, st, noise = build_sim(sc)
+    out = allocate_record(round(_DURATION_S / _DT) + 1)
+    run_closed_loop(sp, path_arrays_for(sc, path), noise, st, out)
+    truth = np.ascontiguousarray(out[:, [COLUMNS.index(c) for c in
+                                         ("x", "y", "psi", "u", "v", "r", "delta", "n")]])
+    nav, dt = st.nav, sp.dt
+    _navigation_loop(sp.nav, nav, truth, noise, dt)  # compile / warm
+    result = {"navigation_step_ns": 1e9 * _best_of(
+        lambda: _navigation_loop(sp.nav, nav, truth, noise, dt), repeats) / truth.shape[0]}
+    p = sp.nav.ekf
+    ekf, _ = ekf_update_gps_compact(p, nav.ekf, nav.ekf.xhat[IX], nav.ekf.xhat[IY])
+    ekf, _ = ekf_update_compass_compact(p, ekf, ekf.xhat[IPSI])  # both initialised
+    for which, name in enumerate(("predict", "update_gps", "update_compass", "update_gyro")):
+        _filter_loop(p, ekf, which, 1, dt)  # compile / warm
+        result[f"{name}_ns"] = 1e9 * _best_of(
+            lambda which=which: _filter_loop(p, ekf, which, n_calls, dt), repeats) / n_calls
+    return result
+
+
 def run_benchmarks(n_batch: int = 10_000, quick: bool = False, laws=None,
                    plants=None) -> dict:
     """All throughput figures of SPEC 3.4 as one JSON-ready dict (``laws``, ``plants``:
@@ -133,6 +225,9 @@ def run_benchmarks(n_batch: int = 10_000, quick: bool = False, laws=None,
     allc = batch_steps_per_s(n_batch, cores, repeats)
     lengths = path_length_ratio(repeats + 2)
     by_law, by_plant = by_law_and_plant(n_batch, cores, repeats, laws, plants)
+    ekf_one = batch_steps_per_s(n_batch, 1, repeats, ekf=True)
+    ekf_all = batch_steps_per_s(n_batch, cores, repeats, ekf=True)
+    parts = ekf_breakdown(repeats, 20_000 if quick else 200_000)
     return {
         "single_steps_per_s": single,
         "batch_1thread_steps_per_s": one,
@@ -145,4 +240,13 @@ def run_benchmarks(n_batch: int = 10_000, quick: bool = False, laws=None,
         "per_step_1e6_point_path_ns": lengths["per_step_1e6_s"] * 1e9,
         "batch_all_cores_steps_per_s_by_law": by_law,
         "batch_all_cores_steps_per_s_by_plant": by_plant,
+        "batch_ekf_1thread_steps_per_s": ekf_one,
+        "batch_ekf_all_cores_steps_per_s": ekf_all,
+        "ekf_step_ns": 1e9 / ekf_one,
+        "ekf_navigation_step_ns": parts["navigation_step_ns"],
+        "ekf_rest_of_step_ns": 1e9 / ekf_one - parts["navigation_step_ns"],
+        "ekf_predict_ns": parts["predict_ns"],
+        "ekf_update_gps_ns": parts["update_gps_ns"],
+        "ekf_update_compass_ns": parts["update_compass_ns"],
+        "ekf_update_gyro_ns": parts["update_gyro_ns"],
     }

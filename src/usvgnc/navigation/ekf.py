@@ -70,6 +70,30 @@ levels, not fudge factors:
 The filter is consistent with these values when the truth is the model plus these
 disturbances (see ``tests/navigation/test_nav_consistency.py``), and conservative when
 the truth is the noise-free model.
+
+Implementation (what the closed loop pays per step). Every equation above is written
+once, in kernels that work IN PLACE on a 7-vector and a 7x7 matrix held on the stack
+(:func:`_vec`, :func:`_mat`: no heap allocation, no reference counting). They transcribe
+the dense matrix code of the filter's first version term by term, each sum in the same
+order, with the structurally zero terms skipped (the process Jacobian has 9 non-zero
+entries, ``Phi`` 16, ``Q_d`` 26; a compass or gyro row is a unit row, so ``K = P[:, i] /
+(P[i, i] + R)`` and the Joseph form reduces to rank-one corrections). Adding a product
+with an exact zero changes no finite sum (at most the sign of a zero), so the outputs are
+the dense code's to the last bit: checked against the first version on recorded streams
+of 10^5 steps when it was replaced, and in ``tests/navigation/test_ekf_fast.py`` against a
+dense numpy transcription (to 1e-12, numpy orders its sums differently). Two records
+carry the same state:
+
+- :class:`EkfState`: ``xhat`` (7,) and ``P`` (7, 7) arrays, for the object wrapper, the
+  real-time runtime and interactive use (:func:`ekf_predict`, :func:`ekf_update_gps`...,
+  each returns new arrays);
+- :class:`CompactEkfState`: ``xhat`` as a tuple of 7 floats and the upper triangle of the
+  (symmetric) ``P`` as a tuple of 28, what :func:`usvgnc.navigation.step.navigation_step`
+  carries from step to step: a value, copied like any number, never allocated
+  (:func:`ekf_predict_compact`, :func:`ekf_update_gps_compact`...).
+
+Both run the same in-place kernels; :func:`compact_ekf_state` and :func:`expand_ekf_state`
+convert between them (exactly: the filter keeps ``P`` exactly symmetric).
 """
 
 from __future__ import annotations
@@ -78,9 +102,13 @@ import math
 from statistics import NormalDist
 from typing import NamedTuple
 
+import numba
 import numpy as np
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import populate_array
 
-from usvgnc._jit import standalone_kernel
+from usvgnc._jit import borrowing_kernel, kernel, standalone_kernel
 from usvgnc.errors import ConfigError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.types import NavSolution
@@ -100,31 +128,47 @@ __all__ = [
     "IU",
     "IX",
     "IY",
+    "NP",
     "NX",
     "STATE_NAMES",
+    "CompactEkfState",
     "EkfParams",
     "EkfState",
     "ExtendedKalmanFilter",
     "check_ekf_params",
     "chi2_gate",
+    "compact_ekf_state",
     "ekf_params_from_vehicle",
     "ekf_predict",
+    "ekf_predict_compact",
     "ekf_solution",
     "ekf_update_compass",
+    "ekf_update_compass_compact",
     "ekf_update_gps",
+    "ekf_update_gps_compact",
     "ekf_update_gyro",
+    "ekf_update_gyro_compact",
+    "expand_ekf_state",
     "heading_innovation",
     "initial_ekf_state",
     "nees",
     "process_jacobian",
     "process_model",
     "state_error",
+    "upper_index",
 ]
 
 NX = 7
 """State dimension."""
+NP = NX * (NX + 1) // 2
+"""Entries of the upper triangle of ``P`` (28), the covariance of :class:`CompactEkfState`."""
 IX, IY, IPSI, IU, IR, ICN, ICE = range(NX)
 STATE_NAMES = ("x", "y", "psi", "u", "r", "current_n", "current_e")
+
+_NXX = NX * NX  # stack sizes, literal constants for the compiler
+_N2X = 2 * NX
+_N4X = 4 * NX
+_NGPS = 2  # rows of the GPS measurement
 
 
 class EkfParams(NamedTuple):
@@ -196,7 +240,7 @@ class EkfParams(NamedTuple):
 
 
 class EkfState(NamedTuple):
-    """Filter state.
+    """Filter state with the estimate and covariance as arrays.
 
     Attributes
     ----------
@@ -227,22 +271,235 @@ class EkfState(NamedTuple):
     compass_reject_run: int
 
 
+class CompactEkfState(NamedTuple):
+    """:class:`EkfState` as fixed-size values: what the closed loop carries, no array.
+
+    Attributes
+    ----------
+    xhat : tuple of 7 float
+        Estimate ``[x, y, psi, u_r, r, c_n, c_e]`` (m, m, rad, m/s, rad/s, m/s, m/s).
+    p_upper : tuple of 28 float
+        Upper triangle of the (symmetric) covariance, row by row: ``P[i, j]`` with
+        ``i <= j`` is ``p_upper[upper_index(i, j)]``.
+    initialised, gps_age_s, n_rejected, pos_init, psi_init, gps_reject_run,
+    compass_reject_run
+        As in :class:`EkfState`.
+    """
+
+    xhat: tuple
+    p_upper: tuple
+    initialised: bool
+    gps_age_s: float
+    n_rejected: int
+    pos_init: bool
+    psi_init: bool
+    gps_reject_run: int
+    compass_reject_run: int
+
+
+# --------------------------------------------------------------------------- storage
+
+
+def _c_array(context, builder, arrty, data, shape):
+    """A C-contiguous array struct over ``data`` with no owner (nothing to count)."""
+    itemsize = context.get_constant(types.intp, 8)
+    strides = []
+    step = itemsize
+    for extent in reversed(shape):
+        strides.insert(0, step)
+        step = builder.mul(step, extent)
+    ary = context.make_array(arrty)(context, builder)
+    populate_array(ary, data=data, shape=shape, strides=strides, itemsize=itemsize,
+                   meminfo=None)
+    return ary._getvalue()
+
+
+@intrinsic
+def _stack_array(typingctx, capacity, shape):
+    """An uninitialised float64 array of ``shape`` (a tuple of ints, at most
+    ``capacity`` entries, a literal) on the caller's stack frame, allocated once at its
+    entry: the storage of :func:`_vec`, :func:`_mat`... It must not outlive that frame."""
+    if not (isinstance(capacity, types.IntegerLiteral) and isinstance(shape, types.BaseTuple)
+            and all(isinstance(t, types.Integer) for t in shape)):
+        return None
+    size = capacity.literal_value
+    arrty = types.Array(types.float64, len(shape), "C")
+
+    def codegen(context, builder, sig, args):
+        data = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
+        extents = [context.cast(builder, v, t, types.intp) for v, t in
+                   zip(cgutils.unpack_tuple(builder, args[1]), sig.args[1], strict=True)]
+        return _c_array(context, builder, arrty, data, extents)
+
+    return arrty(capacity, shape), codegen
+
+
+@intrinsic
+def _tuple_view(typingctx, values):
+    """A tuple of float64 read as a 1-D array (over a stack copy of the tuple)."""
+    if not (isinstance(values, types.UniTuple) and values.dtype == types.float64):
+        return None
+    arrty = types.Array(types.float64, 1, "C")
+
+    def codegen(context, builder, sig, args):
+        slot = cgutils.alloca_once(builder, context.get_value_type(sig.args[0]))
+        builder.store(args[0], slot)
+        data = builder.bitcast(slot, context.get_value_type(types.CPointer(types.float64)))
+        n = context.get_constant(types.intp, sig.args[0].count)
+        return _c_array(context, builder, arrty, data, [n])
+
+    return arrty(values), codegen
+
+
+@intrinsic
+def _as_tuple(typingctx, a, size):
+    """The first ``size`` (a literal) entries of the C-contiguous float64 array ``a`` as a
+    tuple (one load; numba's ``to_fixed_tuple`` copies the tuple once per entry)."""
+    if not (isinstance(size, types.IntegerLiteral) and isinstance(a, types.Array)
+            and a.dtype == types.float64 and a.ndim == 1 and a.layout == "C"):
+        return None
+    tupty = types.UniTuple(types.float64, size.literal_value)
+
+    def codegen(context, builder, sig, args):
+        data = context.make_array(sig.args[0])(context, builder, args[0]).data
+        ptr = builder.bitcast(data, context.get_value_type(tupty).as_pointer())
+        return builder.load(ptr)
+
+    return tupty(a, size), codegen
+
+
+if numba.config.DISABLE_JIT:  # the kernels run as Python: plain arrays and tuples
+    def _vec():
+        return np.zeros(NX)
+
+    def _mat():
+        return np.zeros((NX, NX))
+
+    def _upper():
+        return np.zeros(NP)
+
+    def _gps_block(rows, cols):
+        return np.zeros((rows, cols))
+
+    def _rk4_stages():
+        return np.zeros((4, NX))
+
+    def _tuple_view(values):
+        return np.array(values, dtype=float)
+
+    def _as_tuple(a, size):
+        return tuple(float(v) for v in a[:size])
+else:
+    @kernel
+    def _vec():
+        """A 7-vector on the stack of the (inlining) caller; uninitialised."""
+        return _stack_array(NX, (NX,))
+
+    @kernel
+    def _mat():
+        """A 7x7 matrix on the stack of the (inlining) caller; uninitialised."""
+        return _stack_array(_NXX, (NX, NX))
+
+    @kernel
+    def _upper():
+        """28 floats on the caller's stack (an upper triangle); uninitialised."""
+        return _stack_array(NP, (NP,))
+
+    @kernel
+    def _rk4_stages():
+        """4 x 7 on the caller's stack (the RK4 slopes); uninitialised."""
+        return _stack_array(_N4X, (4, NX))
+
+    @kernel
+    def _gps_block(rows, cols):
+        """A ``rows x cols`` matrix (at most 14 entries) on the caller's stack."""
+        return _stack_array(_N2X, (rows, cols))
+
+
+@kernel
+def upper_index(i, j):
+    """Position of ``P[i, j]`` (``i <= j``) in :attr:`CompactEkfState.p_upper`."""
+    return i * NX - (i * (i - 1)) // 2 + (j - i)
+
+
+@kernel
+def _load(st, xs, P):
+    """``xs``, ``P`` <- the estimate and covariance of a :class:`CompactEkfState`."""
+    xv = _tuple_view(st.xhat)
+    pv = _tuple_view(st.p_upper)
+    for i in range(NX):
+        xs[i] = xv[i]
+    k = 0
+    for i in range(NX):
+        for j in range(i, NX):
+            P[i, j] = pv[k]
+            P[j, i] = pv[k]
+            k += 1
+
+
+@kernel
+def _compact(xs, P, fl):
+    """A :class:`CompactEkfState` of ``xs``, the upper triangle of ``P`` and the flags
+    ``fl`` (see :func:`_flags`)."""
+    pu = _upper()
+    k = 0
+    for i in range(NX):
+        for j in range(i, NX):
+            pu[k] = P[i, j]
+            k += 1
+    return CompactEkfState(_as_tuple(xs, NX), _as_tuple(pu, NP), fl[0], fl[1], fl[2],
+                           fl[3], fl[4], fl[5], fl[6])
+
+
+@kernel
+def _flags(st):
+    """The scalar fields of a filter state (either record), in field order."""
+    return (st.initialised, st.gps_age_s, st.n_rejected, st.pos_init, st.psi_init,
+            st.gps_reject_run, st.compass_reject_run)
+
+
 # --------------------------------------------------------------------------- maths
+
+
+@kernel
+def _derivatives_into(p, xs, c, s, n, delta, f):
+    """``f`` <- ``f(X, n, delta)`` of the module doc, with ``c, s = cos, sin psi``."""
+    u = xs[IU]
+    r = xs[IR]
+    f[IX] = u * c + xs[ICN]
+    f[IY] = u * s + xs[ICE]
+    f[IPSI] = r
+    f[IU] = surge_acceleration(p.model, u, n, delta)
+    f[IR] = yaw_acceleration(p.model, r, n, delta) if p.yaw_model else 0.0
+    f[ICN] = 0.0
+    f[ICE] = 0.0
+
+
+@kernel
+def _jacobian_into(p, xs, c, s, A):
+    """``A`` <- ``df/dX`` at ``X`` (9 non-zero entries), ``c, s = cos, sin psi``."""
+    u = xs[IU]
+    for i in range(NX):
+        for j in range(NX):
+            A[i, j] = 0.0
+    A[IX, IPSI] = -u * s
+    A[IX, IU] = c
+    A[IX, ICN] = 1.0
+    A[IY, IPSI] = u * c
+    A[IY, IU] = s
+    A[IY, ICE] = 1.0
+    A[IPSI, IR] = 1.0
+    A[IU, IU] = surge_acceleration_du(p.model, u)
+    if p.yaw_model:
+        A[IR, IR] = yaw_acceleration_dr(p.model, xs[IR])
 
 
 @standalone_kernel
 def process_model(p, xs, n, delta):
     """Continuous-time ``f(X, n, delta)`` of the module doc; returns ``X'`` (7,)."""
+    f = np.empty(NX)
     psi = xs[IPSI]
-    u = xs[IU]
-    r = xs[IR]
-    f = np.zeros(NX)
-    f[IX] = u * math.cos(psi) + xs[ICN]
-    f[IY] = u * math.sin(psi) + xs[ICE]
-    f[IPSI] = r
-    f[IU] = surge_acceleration(p.model, u, n, delta)
-    if p.yaw_model:
-        f[IR] = yaw_acceleration(p.model, r, n, delta)
+    _derivatives_into(p, xs, math.cos(psi), math.sin(psi), n, delta, f)
     return f
 
 
@@ -253,115 +510,200 @@ def process_jacobian(p, xs, n, delta):
     ``n`` and ``delta`` enter ``f`` without multiplying a state, so they drop out of
     ``A``; they are arguments for the sake of a uniform signature.
     """
+    A = np.empty((NX, NX))
     psi = xs[IPSI]
-    u = xs[IU]
-    r = xs[IR]
-    c = math.cos(psi)
-    s = math.sin(psi)
-    A = np.zeros((NX, NX))
-    A[IX, IPSI] = -u * s
-    A[IX, IU] = c
-    A[IX, ICN] = 1.0
-    A[IY, IPSI] = u * c
-    A[IY, IU] = s
-    A[IY, ICE] = 1.0
-    A[IPSI, IR] = 1.0
-    A[IU, IU] = surge_acceleration_du(p.model, u)
-    if p.yaw_model:
-        A[IR, IR] = yaw_acceleration_dr(p.model, r)
+    _jacobian_into(p, xs, math.cos(psi), math.sin(psi), A)
     return A
 
 
-@standalone_kernel
-def _matmul(A, B):
+@kernel
+def _matmul_into(A, B, out):
+    """``out <- A @ B``; the products with a zero entry of ``A`` are skipped."""
     m, q = A.shape
     q2 = B.shape[1]
-    out = np.zeros((m, q2))
     for i in range(m):
+        for j in range(q2):
+            out[i, j] = 0.0
         for k in range(q):
             a = A[i, k]
             if a != 0.0:
                 for j in range(q2):
                     out[i, j] += a * B[k, j]
-    return out
 
 
-@standalone_kernel
-def _matmul_bt(A, B):
-    """``A @ B.T``."""
+@kernel
+def _matmul_bt_into(A, B, out):
+    """``out <- A @ B.T``, each entry summed over ``k`` in increasing order; the products
+    with a zero entry of ``B`` are skipped (for finite ``A`` a sum of exact zeros changes
+    nothing, so the result is the dense sum's to the last bit)."""
     m, q = A.shape
     q2 = B.shape[0]
-    out = np.zeros((m, q2))
     for i in range(m):
         for j in range(q2):
-            acc = 0.0
-            for k in range(q):
-                acc += A[i, k] * B[j, k]
-            out[i, j] = acc
-    return out
+            out[i, j] = 0.0
+    for j in range(q2):
+        for k in range(q):
+            b = B[j, k]
+            if b != 0.0:
+                for i in range(m):
+                    out[i, j] += A[i, k] * b
 
 
-@standalone_kernel
-def _symmetrise(P):
-    n = P.shape[0]
-    out = np.empty_like(P)
-    for i in range(n):
-        out[i, i] = P[i, i]
-        for j in range(i + 1, n):
-            v = 0.5 * (P[i, j] + P[j, i])
-            out[i, j] = v
-            out[j, i] = v
-    return out
-
-
-@standalone_kernel
-def _process_noise_diag(p):
-    qc = np.empty(NX)
-    qc[IX] = p.q_pos
-    qc[IY] = p.q_pos
-    qc[IPSI] = p.q_psi
-    qc[IU] = p.q_u
-    qc[IR] = p.q_r
-    qc[ICN] = p.q_current
-    qc[ICE] = p.q_current
-    return qc
-
-
-@standalone_kernel
-def _rk4_mean(p, xs, n, delta, h):
-    k1 = process_model(p, xs, n, delta)
-    k2 = process_model(p, xs + 0.5 * h * k1, n, delta)
-    k3 = process_model(p, xs + 0.5 * h * k2, n, delta)
-    k4 = process_model(p, xs + h * k3, n, delta)
-    return xs + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-@standalone_kernel
-def _predict_once(p, xs, P, n, delta, h):
-    A = process_jacobian(p, xs, n, delta)
-    AA = _matmul(A, A)
-    Phi = np.eye(NX) + h * A + (0.5 * h * h) * AA
-    qc = _process_noise_diag(p)
-    AQ = np.empty((NX, NX))
+@kernel
+def _symmetrise_into(P):
+    """``P <- (P + P^T) / 2`` (diagonal untouched)."""
     for i in range(NX):
-        for j in range(NX):
-            AQ[i, j] = A[i, j] * qc[j]
-    AQA = _matmul_bt(AQ, A)
-    Qd = np.empty((NX, NX))
+        for j in range(i + 1, NX):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
+
+
+@kernel
+def _reset_block_into(P, i, var):
+    """Forget every correlation of state ``i`` and set its variance (initialisation)."""
+    for j in range(NX):
+        P[i, j] = 0.0
+        P[j, i] = 0.0
+    P[i, i] = var
+
+
+@kernel
+def _predict_once_into(p, xs, P, n, delta, h):
+    """One step ``h``: ``P <- Phi P Phi^T + Q_d`` (not symmetrised), ``xs <-`` RK4 mean.
+
+    ``Phi = I + A h + A^2 h^2 / 2`` and ``Q_d = Q_c h + (A Q_c + Q_c A^T) h^2 / 2 + A Q_c
+    A^T h^3 / 3`` (module doc), ``A`` the Jacobian at the prior mean. ``A`` has 9
+    non-zero entries (:func:`_jacobian_into`), ``Phi`` 16 and ``Q_d`` 26: they are written
+    out below, each sum in the order of the dense products ``A @ A``, ``Phi @ P``,
+    ``(Phi P) @ Phi^T`` and ``(A Q_c) @ A^T`` (``a_ij``, ``f_ij``: entries of ``A``, ``Phi``).
+    """
+    psi = xs[IPSI]
+    u = xs[IU]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    a02 = -u * s
+    a03 = c
+    a12 = u * c
+    a13 = s
+    du = surge_acceleration_du(p.model, u)
+    dr = yaw_acceleration_dr(p.model, xs[IR]) if p.yaw_model else 0.0
+    # Phi; A^2 is non-zero at (0, 3) a03 du, (0, 4) a02, (1, 3) a13 du, (1, 4) a12,
+    # (2, 4) dr, (3, 3) du^2, (4, 4) dr^2
+    c2 = 0.5 * h * h
+    f02 = h * a02
+    f03 = h * a03 + c2 * (a03 * du)
+    f04 = c2 * a02
+    f05 = h
+    f12 = h * a12
+    f13 = h * a13 + c2 * (a13 * du)
+    f14 = c2 * a12
+    f16 = h
+    f24 = h + c2 * dr
+    f33 = (1.0 + h * du) + c2 * (du * du)
+    f44 = (1.0 + h * dr) + c2 * (dr * dr)
+    # Q_d from A Q_c (aq_ij) and A Q_c A^T (aqa_ij)
+    q_pos = p.q_pos
+    q_cur = p.q_current
+    q_r = p.q_r
+    aq02 = a02 * p.q_psi
+    aq03 = a03 * p.q_u
+    aq12 = a12 * p.q_psi
+    aq13 = a13 * p.q_u
+    aq33 = du * p.q_u
+    aq44 = dr * q_r
     h2 = 0.5 * h * h
     h3 = h * h * h / 3.0
+    Qd = _mat()
     for i in range(NX):
         for j in range(NX):
-            Qd[i, j] = (AQ[i, j] + AQ[j, i]) * h2 + AQA[i, j] * h3
-        Qd[i, i] += qc[i] * h
-    Pn = _matmul_bt(_matmul(Phi, P), Phi) + Qd
-    return _rk4_mean(p, xs, n, delta, h), Pn
+            Qd[i, j] = 0.0
+    Qd[0, 0] = ((aq02 * a02 + aq03 * a03) + q_cur) * h3 + q_pos * h
+    Qd[0, 1] = (aq02 * a12 + aq03 * a13) * h3
+    Qd[0, 2] = aq02 * h2
+    Qd[0, 3] = aq03 * h2 + (aq03 * du) * h3
+    Qd[0, 5] = q_cur * h2
+    Qd[1, 0] = (aq12 * a02 + aq13 * a03) * h3
+    Qd[1, 1] = ((aq12 * a12 + aq13 * a13) + q_cur) * h3 + q_pos * h
+    Qd[1, 2] = aq12 * h2
+    Qd[1, 3] = aq13 * h2 + (aq13 * du) * h3
+    Qd[1, 6] = q_cur * h2
+    Qd[2, 0] = aq02 * h2
+    Qd[2, 1] = aq12 * h2
+    Qd[2, 2] = q_r * h3 + p.q_psi * h
+    Qd[2, 4] = q_r * h2 + (q_r * dr) * h3
+    Qd[3, 0] = aq03 * h2 + (aq33 * a03) * h3
+    Qd[3, 1] = aq13 * h2 + (aq33 * a13) * h3
+    Qd[3, 3] = (aq33 + aq33) * h2 + (aq33 * du) * h3 + p.q_u * h
+    Qd[4, 2] = q_r * h2 + aq44 * h3
+    Qd[4, 4] = (aq44 + aq44) * h2 + (aq44 * dr) * h3 + q_r * h
+    Qd[5, 0] = q_cur * h2
+    Qd[5, 5] = q_cur * h
+    Qd[6, 1] = q_cur * h2
+    Qd[6, 6] = q_cur * h
+    # M = Phi P, row by row
+    M = _mat()
+    for j in range(NX):
+        M[0, j] = (((P[0, j] + f02 * P[2, j]) + f03 * P[3, j]) + f04 * P[4, j]) \
+            + f05 * P[5, j]
+        M[1, j] = (((P[1, j] + f12 * P[2, j]) + f13 * P[3, j]) + f14 * P[4, j]) \
+            + f16 * P[6, j]
+        M[2, j] = P[2, j] + f24 * P[4, j]
+        M[3, j] = f33 * P[3, j]
+        M[4, j] = f44 * P[4, j]
+        M[5, j] = P[5, j]
+        M[6, j] = P[6, j]
+    # P = M Phi^T + Q_d, column by column
+    for i in range(NX):
+        m0 = M[i, 0]
+        m1 = M[i, 1]
+        m2 = M[i, 2]
+        m3 = M[i, 3]
+        m4 = M[i, 4]
+        m5 = M[i, 5]
+        m6 = M[i, 6]
+        P[i, 0] = ((((m0 + m2 * f02) + m3 * f03) + m4 * f04) + m5 * f05) + Qd[i, 0]
+        P[i, 1] = ((((m1 + m2 * f12) + m3 * f13) + m4 * f14) + m6 * f16) + Qd[i, 1]
+        P[i, 2] = (m2 + m4 * f24) + Qd[i, 2]
+        P[i, 3] = m3 * f33 + Qd[i, 3]
+        P[i, 4] = m4 * f44 + Qd[i, 4]
+        P[i, 5] = m5 + Qd[i, 5]
+        P[i, 6] = m6 + Qd[i, 6]
+    # the mean: classical RK4 with the actuators held, k[stage] = f(y) with y = xs,
+    # xs + h/2 k[0], xs + h/2 k[1], xs + h k[2] (one call site: the plant's kernels are
+    # inlined once)
+    k = _rk4_stages()
+    y = _vec()
+    for i in range(NX):
+        y[i] = xs[i]
+    for stage in range(4):
+        _derivatives_into(p, y, math.cos(y[IPSI]), math.sin(y[IPSI]), n, delta, k[stage])
+        if stage < 3:
+            w = h if stage == 2 else 0.5 * h
+            for i in range(NX):
+                y[i] = xs[i] + w * k[stage, i]
+    b = h / 6.0
+    for i in range(NX):
+        xs[i] = xs[i] + b * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
 
 
-@standalone_kernel
-def _inv_small(S):
+@borrowing_kernel
+def _predict_into(p, xs, P, n, delta, dt):
+    """``xs``, ``P`` <- the prediction over ``dt > 0`` (split into equal sub-steps of at
+    most ``p.max_predict_dt``), heading wrapped after each, ``P`` symmetrised at the end."""
+    m = 1
+    if p.max_predict_dt > 0.0 and dt > p.max_predict_dt:
+        m = math.ceil(dt / p.max_predict_dt)
+    h = dt / m
+    for _ in range(m):
+        _predict_once_into(p, xs, P, n, delta, h)
+        xs[IPSI] = wrap_angle(xs[IPSI])
+    _symmetrise_into(P)
+
+
+@kernel
+def _inv_small_into(S, out):
     m = S.shape[0]
-    out = np.empty((m, m))
     if m == 1:
         out[0, 0] = 1.0 / S[0, 0]
     else:  # the filter's measurements have 1 or 2 components
@@ -370,82 +712,115 @@ def _inv_small(S):
         out[1, 1] = S[0, 0] / det
         out[0, 1] = -S[0, 1] / det
         out[1, 0] = -S[1, 0] / det
-    return out
 
 
-@standalone_kernel
-def _gated_update(xs, P, H, R, nu, gate):
-    """Joseph-form update with a Mahalanobis gate.
+@kernel
+def _gated_update_into(xs, P, H, R, nu, gate):
+    """Joseph-form update with a Mahalanobis gate, ``H`` of 1 or 2 rows.
 
-    Returns ``(x, P, d2, accepted)``; ``x``, ``P`` are the inputs when rejected.
+    ``K = P H^T S^-1`` with ``S = H P H^T + R``; when ``d2 = nu^T S^-1 nu <= gate``:
+    ``x <- x + K nu``, ``P <- sym((I - K H) P (I - K H)^T + K R K^T)``. Returns ``(d2,
+    accepted)``; ``xs``, ``P`` are untouched when rejected.
     """
     m = H.shape[0]
-    PHt = _matmul_bt(P, H)  # (7, m)
-    S = _matmul(H, PHt) + R
-    Si = _inv_small(S)
+    PHt = _gps_block(NX, m)
+    S = _gps_block(m, m)
+    Si = _gps_block(m, m)
+    _matmul_bt_into(P, H, PHt)
+    _matmul_into(H, PHt, S)
+    for i in range(m):
+        for j in range(m):
+            S[i, j] = S[i, j] + R[i, j]
+    _inv_small_into(S, Si)
     d2 = 0.0
     for i in range(m):
         for j in range(m):
             d2 += nu[i] * Si[i, j] * nu[j]
     if not d2 <= gate:  # NaN innovations are rejected too
-        return xs, P, d2, False
-    K = _matmul(PHt, Si)  # (7, m)
-    xn = xs.copy()
+        return d2, False
+    K = _gps_block(NX, m)
+    KR = _gps_block(NX, m)
+    _matmul_into(PHt, Si, K)
     for i in range(NX):
         for j in range(m):
-            xn[i] += K[i, j] * nu[j]
-    IKH = np.eye(NX) - _matmul(K, H)
-    Pn = _matmul_bt(_matmul(IKH, P), IKH) + _matmul_bt(_matmul(K, R), K)
-    return xn, _symmetrise(Pn), d2, True
+            xs[i] += K[i, j] * nu[j]
+    IKH = _mat()
+    M = _mat()
+    KRK = _mat()
+    _matmul_into(K, H, IKH)
+    for i in range(NX):
+        for j in range(NX):
+            IKH[i, j] = (1.0 if i == j else 0.0) - IKH[i, j]
+    _matmul_into(IKH, P, M)
+    _matmul_bt_into(M, IKH, P)
+    _matmul_into(K, R, KR)
+    _matmul_bt_into(KR, K, KRK)
+    for i in range(NX):
+        for j in range(NX):
+            P[i, j] = P[i, j] + KRK[i, j]
+    _symmetrise_into(P)
+    return d2, True
 
 
-@standalone_kernel
-def _reset_block(P, i, var):
-    """Forget every correlation of state ``i`` and set its variance (initialisation)."""
-    Pn = P.copy()
-    for j in range(NX):
-        Pn[i, j] = 0.0
-        Pn[j, i] = 0.0
-    Pn[i, i] = var
-    return Pn
+@kernel
+def _unit_update_into(xs, P, row, var, nu, gate):
+    """:func:`_gated_update_into` for a unit row ``H = e_row`` and ``R = var``, written out.
 
-
-# --------------------------------------------------------------------------- kernels
-
-
-@standalone_kernel
-def ekf_predict(p, st, n, delta, dt):
-    """Propagate the filter over ``dt`` (s) with the actuators ``n``, ``delta`` held.
-
-    ``dt == 0`` returns ``st`` unchanged; ``dt < 0`` raises ``ValueError``. Steps longer
-    than ``p.max_predict_dt`` are split into equal sub-steps. ``gps_age_s`` grows by
-    ``dt``.
+    ``S = P[row, row] + var``, ``K = P[:, row] / S``; with ``a = 1 - K[row]``,
+    ``M = (I - K H) P`` is ``M[i] = P[i] - K[i] P[row]`` (``M[row] = a P[row]``) and
+    ``(I - K H) P (I - K H)^T + K R K^T`` is ``M[i, j] - M[i, row] K[j] + var K[i] K[j]``
+    (column ``row``: ``a M[i, row] + var K[i] K[row]``): the dense code's terms, in its
+    order, without its products by zero.
     """
-    if dt < 0.0 or not math.isfinite(dt):
-        raise ValueError("ekf_predict: dt must be finite and >= 0")
-    if dt == 0.0:
-        return st
-    m = 1
-    if p.max_predict_dt > 0.0 and dt > p.max_predict_dt:
-        m = math.ceil(dt / p.max_predict_dt)
-    h = dt / m
-    xs = st.xhat.copy()
-    P = st.P.copy()
-    for _ in range(m):
-        xs, P = _predict_once(p, xs, P, n, delta, h)
-        xs[IPSI] = wrap_angle(xs[IPSI])
-    return EkfState(xs, _symmetrise(P), st.initialised, st.gps_age_s + dt, st.n_rejected,
-                    st.pos_init, st.psi_init, st.gps_reject_run, st.compass_reject_run)
+    si = 1.0 / (P[row, row] + var)
+    d2 = nu * si * nu
+    if not d2 <= gate:  # NaN innovations are rejected too
+        return d2, False
+    K = _vec()
+    for i in range(NX):
+        pim = P[i, row]
+        K[i] = pim * si if pim != 0.0 else 0.0
+    for i in range(NX):
+        xs[i] += K[i] * nu
+    a = 1.0 - K[row]
+    M = _mat()
+    for i in range(NX):
+        if i == row:
+            for j in range(NX):
+                M[i, j] = a * P[row, j] if a != 0.0 else 0.0
+        elif K[i] != 0.0:
+            ki = K[i]
+            for j in range(NX):
+                M[i, j] = P[i, j] - ki * P[row, j]
+        else:
+            for j in range(NX):
+                M[i, j] = 0.0 + P[i, j]
+    for i in range(NX):
+        kr = K[i] * var if K[i] != 0.0 else 0.0
+        mir = M[i, row]
+        for j in range(NX):
+            kj = K[j]
+            if j == row:
+                v = mir * a if a != 0.0 else 0.0
+            elif kj != 0.0:
+                v = M[i, j] - mir * kj
+            else:
+                v = 0.0 + M[i, j]
+            P[i, j] = v + kr * kj
+    _symmetrise_into(P)
+    return d2, True
 
 
-@standalone_kernel
-def _gps_model(p, xs):
-    """Predicted fix ``h(X)`` and its Jacobian (2, 7), latency ``tau`` compensated."""
+@kernel
+def _gps_model_into(p, xs, H):
+    """Predicted fix ``h(X)`` and its Jacobian ``H`` (2, 7), latency ``tau`` compensated."""
     tau = p.gps_latency_s
     c = math.cos(xs[IPSI])
     s = math.sin(xs[IPSI])
     u = xs[IU]
-    H = np.zeros((2, NX))
+    for i in range(_NGPS):
+        for j in range(NX):
+            H[i, j] = 0.0
     H[0, IX] = 1.0
     H[1, IY] = 1.0
     hx = xs[IX]
@@ -459,19 +834,127 @@ def _gps_model(p, xs):
         H[1, IPSI] = -tau * u * c
         H[1, IU] = -tau * s
         H[1, ICE] = -tau
-    return hx, hy, H
+    return hx, hy
 
 
 @standalone_kernel
-def _gps_reset(p, st, zx, zy):
+def _gps_model(p, xs):
+    """Predicted fix ``h(X)`` and its Jacobian (2, 7), latency ``tau`` compensated."""
+    H = np.empty((_NGPS, NX))
+    hx, hy = _gps_model_into(p, xs, H)
+    return hx, hy, H
+
+
+@kernel
+def _gps_reset_into(p, xs, P, zx, zy):
     """Position from a fix (extrapolated forward by the latency), uncorrelated."""
-    xs = st.xhat.copy()
     tau = p.gps_latency_s
     xs[IX] = zx + tau * (xs[IU] * math.cos(xs[IPSI]) + xs[ICN])
     xs[IY] = zy + tau * (xs[IU] * math.sin(xs[IPSI]) + xs[ICE])
     var = p.sigma_gps * p.sigma_gps
-    P = _reset_block(_reset_block(st.P, IX, var), IY, var)
-    return xs, P
+    _reset_block_into(P, IX, var)
+    _reset_block_into(P, IY, var)
+
+
+@borrowing_kernel
+def _gps_into(p, fl, xs, P, zx, zy):
+    """GPS fix on ``xs``, ``P`` in place; ``fl`` the flags (:func:`_flags`). Returns
+    ``(flags, accepted)``; see :func:`ekf_update_gps`."""
+    initialised, age, n_rej, pos_init, psi_init, g_run, c_run = fl
+    if not pos_init:
+        _gps_reset_into(p, xs, P, zx, zy)
+        return (psi_init, 0.0, n_rej, True, psi_init, 0, c_run), True
+    H = _gps_block(_NGPS, NX)
+    R = _gps_block(_NGPS, _NGPS)
+    nu = _gps_block(1, _NGPS)[0]
+    hx, hy = _gps_model_into(p, xs, H)
+    nu[0] = zx - hx
+    nu[1] = zy - hy
+    R[0, 0] = p.sigma_gps * p.sigma_gps
+    R[0, 1] = 0.0
+    R[1, 0] = 0.0
+    R[1, 1] = R[0, 0]
+    _, ok = _gated_update_into(xs, P, H, R, nu, p.gate_gps)
+    if ok:
+        xs[IPSI] = wrap_angle(xs[IPSI])
+        return (initialised, 0.0, n_rej, pos_init, psi_init, 0, c_run), True
+    run = g_run + 1
+    if p.max_gps_rejects > 0 and run >= p.max_gps_rejects:
+        _gps_reset_into(p, xs, P, zx, zy)
+        return (initialised, 0.0, n_rej + 1, pos_init, psi_init, 0, c_run), True
+    return (initialised, age, n_rej + 1, pos_init, psi_init, run, c_run), False
+
+
+@borrowing_kernel
+def _compass_into(p, fl, xs, P, zpsi):
+    """Compass reading on ``xs``, ``P`` in place; see :func:`ekf_update_compass`."""
+    initialised, age, n_rej, pos_init, psi_init, g_run, c_run = fl
+    var = p.sigma_compass * p.sigma_compass
+    if not psi_init:
+        xs[IPSI] = wrap_angle(zpsi)
+        _reset_block_into(P, IPSI, var)
+        return (pos_init, age, n_rej, pos_init, True, g_run, 0), True
+    _, ok = _unit_update_into(xs, P, IPSI, var, heading_innovation(xs[IPSI], zpsi),
+                              p.gate_compass)
+    if ok:
+        xs[IPSI] = wrap_angle(xs[IPSI])
+        return (initialised, age, n_rej, pos_init, psi_init, g_run, 0), True
+    run = c_run + 1
+    if p.max_compass_rejects > 0 and run >= p.max_compass_rejects:
+        xs[IPSI] = wrap_angle(zpsi)
+        _reset_block_into(P, IPSI, var)
+        return (initialised, age, n_rej + 1, pos_init, psi_init, g_run, 0), True
+    return (initialised, age, n_rej + 1, pos_init, psi_init, g_run, run), False
+
+
+@borrowing_kernel
+def _gyro_into(p, fl, xs, P, zr):
+    """Gyro reading on ``xs``, ``P`` in place; see :func:`ekf_update_gyro`."""
+    initialised, age, n_rej, pos_init, psi_init, g_run, c_run = fl
+    _, ok = _unit_update_into(xs, P, IR, p.sigma_gyro * p.sigma_gyro, zr - xs[IR],
+                              p.gate_gyro)
+    if ok:
+        xs[IPSI] = wrap_angle(xs[IPSI])
+        return fl, True
+    return (initialised, age, n_rej + 1, pos_init, psi_init, g_run, c_run), False
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@kernel
+def heading_innovation(psi_hat, zpsi):
+    """Compass residual ``wrap(z - psi_hat)`` in (-pi, pi] (never the raw difference)."""
+    return wrap_angle(zpsi - psi_hat)
+
+
+@kernel
+def _check_dt(dt):
+    if dt < 0.0 or not math.isfinite(dt):
+        raise ValueError("ekf_predict: dt must be finite and >= 0")
+
+
+@standalone_kernel
+def ekf_predict(p, st, n, delta, dt):
+    """Propagate the filter over ``dt`` (s) with the actuators ``n``, ``delta`` held.
+
+    ``dt == 0`` returns ``st`` unchanged; ``dt < 0`` raises ``ValueError``. Steps longer
+    than ``p.max_predict_dt`` are split into equal sub-steps. ``gps_age_s`` grows by
+    ``dt``.
+    """
+    _check_dt(dt)
+    if dt == 0.0:
+        return st
+    xs = st.xhat.copy()
+    P = st.P.copy()
+    _predict_into(p, xs, P, n, delta, dt)
+    return EkfState(xs, P, st.initialised, st.gps_age_s + dt, st.n_rejected,
+                    st.pos_init, st.psi_init, st.gps_reject_run, st.compass_reject_run)
+
+
+@kernel
+def _array_state(xs, P, fl):
+    return EkfState(xs, P, fl[0], fl[1], fl[2], fl[3], fl[4], fl[5], fl[6])
 
 
 @standalone_kernel
@@ -480,36 +963,13 @@ def ekf_update_gps(p, st, zx, zy):
 
     The first fix initialises the position. Returns ``(state, accepted)``; a rejected
     fix (Mahalanobis gate) leaves the estimate untouched and counts in ``n_rejected``.
+    After ``p.max_gps_rejects`` consecutive rejections the fix re-initialises the
+    position (and counts as accepted).
     """
-    if not st.pos_init:
-        xs, P = _gps_reset(p, st, zx, zy)
-        return EkfState(xs, P, st.psi_init, 0.0, st.n_rejected, True, st.psi_init, 0,
-                        st.compass_reject_run), True
-    hx, hy, H = _gps_model(p, st.xhat)
-    nu = np.empty(2)
-    nu[0] = zx - hx
-    nu[1] = zy - hy
-    R = np.zeros((2, 2))
-    R[0, 0] = p.sigma_gps * p.sigma_gps
-    R[1, 1] = R[0, 0]
-    xs, P, _, ok = _gated_update(st.xhat, st.P, H, R, nu, p.gate_gps)
-    if ok:
-        xs[IPSI] = wrap_angle(xs[IPSI])
-        return EkfState(xs, P, st.initialised, 0.0, st.n_rejected, st.pos_init,
-                        st.psi_init, 0, st.compass_reject_run), True
-    run = st.gps_reject_run + 1
-    if p.max_gps_rejects > 0 and run >= p.max_gps_rejects:
-        xs, P = _gps_reset(p, st, zx, zy)
-        return EkfState(xs, P, st.initialised, 0.0, st.n_rejected + 1, st.pos_init,
-                        st.psi_init, 0, st.compass_reject_run), True
-    return EkfState(st.xhat, st.P, st.initialised, st.gps_age_s, st.n_rejected + 1,
-                    st.pos_init, st.psi_init, run, st.compass_reject_run), False
-
-
-@standalone_kernel
-def heading_innovation(psi_hat, zpsi):
-    """Compass residual ``wrap(z - psi_hat)`` in (-pi, pi] (never the raw difference)."""
-    return wrap_angle(zpsi - psi_hat)
+    xs = st.xhat.copy()
+    P = st.P.copy()
+    fl, ok = _gps_into(p, _flags(st), xs, P, zx, zy)
+    return _array_state(xs, P, fl), ok
 
 
 @standalone_kernel
@@ -518,56 +978,76 @@ def ekf_update_compass(p, st, zpsi):
 
     The first reading initialises the heading. Returns ``(state, accepted)``.
     """
-    if not st.psi_init:
-        xs = st.xhat.copy()
-        xs[IPSI] = wrap_angle(zpsi)
-        P = _reset_block(st.P, IPSI, p.sigma_compass * p.sigma_compass)
-        return EkfState(xs, P, st.pos_init, st.gps_age_s, st.n_rejected, st.pos_init, True,
-                        st.gps_reject_run, 0), True
-    H = np.zeros((1, NX))
-    H[0, IPSI] = 1.0
-    R = np.zeros((1, 1))
-    R[0, 0] = p.sigma_compass * p.sigma_compass
-    nu = np.empty(1)
-    nu[0] = heading_innovation(st.xhat[IPSI], zpsi)
-    xs, P, _, ok = _gated_update(st.xhat, st.P, H, R, nu, p.gate_compass)
-    if ok:
-        xs[IPSI] = wrap_angle(xs[IPSI])
-        return EkfState(xs, P, st.initialised, st.gps_age_s, st.n_rejected, st.pos_init,
-                        st.psi_init, st.gps_reject_run, 0), True
-    run = st.compass_reject_run + 1
-    if p.max_compass_rejects > 0 and run >= p.max_compass_rejects:
-        xs = st.xhat.copy()
-        xs[IPSI] = wrap_angle(zpsi)
-        P = _reset_block(st.P, IPSI, p.sigma_compass * p.sigma_compass)
-        return EkfState(xs, P, st.initialised, st.gps_age_s, st.n_rejected + 1,
-                        st.pos_init, st.psi_init, st.gps_reject_run, 0), True
-    return EkfState(st.xhat, st.P, st.initialised, st.gps_age_s, st.n_rejected + 1,
-                    st.pos_init, st.psi_init, st.gps_reject_run, run), False
+    xs = st.xhat.copy()
+    P = st.P.copy()
+    fl, ok = _compass_into(p, _flags(st), xs, P, zpsi)
+    return _array_state(xs, P, fl), ok
 
 
 @standalone_kernel
 def ekf_update_gyro(p, st, zr):
     """Update with a gyro yaw rate ``zr`` (rad/s). Returns ``(state, accepted)``."""
-    H = np.zeros((1, NX))
-    H[0, IR] = 1.0
-    R = np.zeros((1, 1))
-    R[0, 0] = p.sigma_gyro * p.sigma_gyro
-    nu = np.empty(1)
-    nu[0] = zr - st.xhat[IR]
-    xs, P, _, ok = _gated_update(st.xhat, st.P, H, R, nu, p.gate_gyro)
-    if ok:
-        xs[IPSI] = wrap_angle(xs[IPSI])
-        return EkfState(xs, P, st.initialised, st.gps_age_s, st.n_rejected, st.pos_init,
-                        st.psi_init, st.gps_reject_run, st.compass_reject_run), True
-    return EkfState(st.xhat, st.P, st.initialised, st.gps_age_s, st.n_rejected + 1,
-                    st.pos_init, st.psi_init, st.gps_reject_run, st.compass_reject_run), False
+    xs = st.xhat.copy()
+    P = st.P.copy()
+    fl, ok = _gyro_into(p, _flags(st), xs, P, zr)
+    return _array_state(xs, P, fl), ok
+
+
+@standalone_kernel
+def ekf_predict_compact(p, st, n, delta, dt):
+    """:func:`ekf_predict` on a :class:`CompactEkfState` (nothing allocated)."""
+    _check_dt(dt)
+    if dt == 0.0:
+        return st
+    xs = _vec()
+    P = _mat()
+    _load(st, xs, P)
+    _predict_into(p, xs, P, n, delta, dt)
+    return _compact(xs, P, (st.initialised, st.gps_age_s + dt, st.n_rejected, st.pos_init,
+                            st.psi_init, st.gps_reject_run, st.compass_reject_run))
+
+
+@standalone_kernel
+def ekf_update_gps_compact(p, st, zx, zy):
+    """:func:`ekf_update_gps` on a :class:`CompactEkfState` (nothing allocated)."""
+    xs = _vec()
+    P = _mat()
+    _load(st, xs, P)
+    fl, ok = _gps_into(p, _flags(st), xs, P, zx, zy)
+    return _compact(xs, P, fl), ok
+
+
+@standalone_kernel
+def ekf_update_compass_compact(p, st, zpsi):
+    """:func:`ekf_update_compass` on a :class:`CompactEkfState` (nothing allocated)."""
+    xs = _vec()
+    P = _mat()
+    _load(st, xs, P)
+    fl, ok = _compass_into(p, _flags(st), xs, P, zpsi)
+    return _compact(xs, P, fl), ok
+
+
+@standalone_kernel
+def ekf_update_gyro_compact(p, st, zr):
+    """:func:`ekf_update_gyro` on a :class:`CompactEkfState` (nothing allocated)."""
+    xs = _vec()
+    P = _mat()
+    _load(st, xs, P)
+    fl, ok = _gyro_into(p, _flags(st), xs, P, zr)
+    return _compact(xs, P, fl), ok
 
 
 @standalone_kernel
 def ekf_solution(st):
-    """The estimate as a :class:`~usvgnc.guidance.types.NavSolution` (ground velocity
-    ``vx = u cos psi + c_n``, ``vy = u sin psi + c_e``)."""
+    """The estimate (of either state record) as a
+    :class:`~usvgnc.guidance.types.NavSolution` (ground velocity ``vx = u cos psi + c_n``,
+    ``vy = u sin psi + c_e``)."""
+    return _solution(st)
+
+
+@kernel
+def _solution(st):
+    """:func:`ekf_solution`, inlined."""
     xs = st.xhat
     psi = xs[IPSI]
     u = xs[IU]
@@ -710,6 +1190,33 @@ def initial_ekf_state(p: EkfParams, x0: float, y0: float, psi0: float, u0: float
     sig = np.array([p.p0_pos, p.p0_pos, p.p0_psi, p.p0_u, p.p0_r, p.p0_current,
                     p.p0_current])
     return EkfState(xhat, np.diag(sig * sig), False, 0.0, 0, False, False, 0, 0)
+
+
+def compact_ekf_state(st: EkfState) -> CompactEkfState:
+    """``st`` as a :class:`CompactEkfState` (``P`` must be symmetric: its upper triangle
+    is kept)."""
+    xhat = np.asarray(st.xhat, dtype=float)
+    P = np.asarray(st.P, dtype=float)
+    if xhat.shape != (NX,) or P.shape != (NX, NX):
+        raise ValueError(f"navigation: a filter state needs xhat (7,) and P (7, 7), got "
+                         f"{xhat.shape} and {P.shape}")
+    rows, cols = np.triu_indices(NX)
+    return CompactEkfState(tuple(float(v) for v in xhat),
+                           tuple(float(v) for v in P[rows, cols]), bool(st.initialised),
+                           float(st.gps_age_s), int(st.n_rejected), bool(st.pos_init),
+                           bool(st.psi_init), int(st.gps_reject_run),
+                           int(st.compass_reject_run))
+
+
+def expand_ekf_state(st: CompactEkfState) -> EkfState:
+    """``st`` as an :class:`EkfState` (new arrays; ``P`` filled from its upper triangle)."""
+    P = np.empty((NX, NX))
+    rows, cols = np.triu_indices(NX)
+    P[rows, cols] = st.p_upper
+    P[cols, rows] = st.p_upper
+    return EkfState(np.array(st.xhat, dtype=float), P, st.initialised, st.gps_age_s,
+                    st.n_rejected, st.pos_init, st.psi_init, st.gps_reject_run,
+                    st.compass_reject_run)
 
 
 def state_error(xhat, x_true):

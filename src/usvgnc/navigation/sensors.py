@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import standalone_kernel
+from usvgnc._jit import borrowing_kernel
 from usvgnc.errors import ConfigError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.geo.geodesy import geodetic_to_ned, ned_to_geodetic
@@ -286,7 +286,7 @@ def inject_gps_outlier(noise: SensorNoise, step: int, north_m: float,
     return noise._replace(gps_outlier=outlier)
 
 
-@standalone_kernel
+@borrowing_kernel
 def measure(params, noise, k, psi, r, gps_x, gps_y):
     """Measurements available at step ``k`` (see the module doc for the models).
 

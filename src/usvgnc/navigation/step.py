@@ -13,8 +13,17 @@ and the pre-drawn noise, runs the EKF and returns its estimate as the
 4. output the estimate; the ground velocity is ``vx = u cos psi + c_n``,
    ``vy = u sin psi + c_e``.
 
-Everything is a pure function of its arguments (no RNG inside, no mutation of inputs),
-compiled with :func:`usvgnc._jit.kernel`, so the single and batched simulators can call it.
+:func:`navigation_step` is a pure function of its arguments (no RNG inside, no mutation
+of inputs), compiled with :func:`usvgnc._jit.kernel`, so the single and batched simulators
+can call it. The filter state travels as a
+:class:`~usvgnc.navigation.ekf.CompactEkfState` (tuples of floats, no array): a step
+loads it into a 7-vector and a 7x7 matrix on its stack, runs the filter's in-place
+kernels on them and stores the result. The only array of the navigation state is the
+latency buffer: :func:`navigation_step` copies it (one small allocation per step), and
+:func:`navigation_step_in_place`, for loops that own their state, writes into it; such
+a loop takes its own copy once per run (:func:`own_nav_state`) and then allocates
+nothing at all, so that it can run without reference counting
+(:func:`usvgnc._jit.borrowing_kernel`).
 """
 
 from __future__ import annotations
@@ -23,19 +32,26 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import standalone_kernel
+from usvgnc._jit import borrowing_kernel, kernel, standalone_kernel
 from usvgnc.errors import ConfigError
 from usvgnc.navigation.ekf import (
     NX,
+    CompactEkfState,
     EkfParams,
-    EkfState,
+    _check_dt,
+    _compact,
+    _compass_into,
+    _flags,
+    _gps_into,
+    _gyro_into,
+    _load,
+    _mat,
+    _predict_into,
+    _solution,
+    _vec,
     check_ekf_params,
+    compact_ekf_state,
     ekf_params_from_vehicle,
-    ekf_predict,
-    ekf_solution,
-    ekf_update_compass,
-    ekf_update_gps,
-    ekf_update_gyro,
     initial_ekf_state,
 )
 from usvgnc.navigation.sensors import (
@@ -58,6 +74,8 @@ __all__ = [
     "initial_nav_state",
     "make_nav_params",
     "navigation_step",
+    "navigation_step_in_place",
+    "own_nav_state",
     "replay_navigation",
 ]
 
@@ -89,15 +107,16 @@ class NavState(NamedTuple):
 
     Attributes
     ----------
-    ekf : EkfState
-        Filter state (estimate, covariance, ``gps_age_s``, ``n_rejected``...).
+    ekf : CompactEkfState
+        Filter state (estimate, covariance, ``gps_age_s``, ``n_rejected``...) as fixed-size
+        values (:func:`~usvgnc.navigation.ekf.expand_ekf_state` gives its arrays).
     pos_buffer : (L + 1, 2) float, m
         Ring buffer of true positions, slot ``k % (L + 1)`` holds step ``k``.
     gps_event : int
         At the last step: ``GPS_NONE`` (no fix), ``GPS_ACCEPTED``, ``GPS_REJECTED``.
     """
 
-    ekf: EkfState
+    ekf: CompactEkfState
     pos_buffer: np.ndarray
     gps_event: int
 
@@ -134,10 +153,18 @@ def initial_nav_state(nav_params: NavParams, x0: float, y0: float, psi0: float, 
     buf = np.empty((L + 1, 2))
     buf[:, 0] = float(x0)
     buf[:, 1] = float(y0)
-    return NavState(initial_ekf_state(nav_params.ekf, x0, y0, psi0, u0, r0), buf, GPS_NONE)
+    return NavState(compact_ekf_state(initial_ekf_state(nav_params.ekf, x0, y0, psi0, u0, r0)),
+                    buf, GPS_NONE)
 
 
-@standalone_kernel
+@kernel
+def own_nav_state(nav_state):
+    """``nav_state`` with a private copy of its latency buffer (for
+    :func:`navigation_step_in_place`)."""
+    return NavState(nav_state.ekf, nav_state.pos_buffer.copy(), nav_state.gps_event)
+
+
+@kernel
 def navigation_step(nav_params, nav_state, truth, current_n, current_e, n, delta, k, noise,
                     dt):
     """One navigation step: sensors at step ``k``, EKF predict + updates, estimate out.
@@ -146,7 +173,8 @@ def navigation_step(nav_params, nav_state, truth, current_n, current_e, n, delta
     ----------
     nav_params : NavParams
     nav_state : NavState
-        State after step ``k - 1`` (from :func:`initial_nav_state` for ``k == 0``).
+        State after step ``k - 1`` (from :func:`initial_nav_state` for ``k == 0``); not
+        modified (the returned state has a new latency buffer).
     truth : VehicleState
         True vehicle state at ``t_k = k dt`` (only ``x``, ``y``, ``psi``, ``r`` are sensed).
     current_n, current_e : float, m/s
@@ -168,26 +196,57 @@ def navigation_step(nav_params, nav_state, truth, current_n, current_e, n, delta
     -------
     (NavState, NavSolution)
     """
+    return navigation_step_in_place(nav_params, own_nav_state(nav_state), truth, current_n,
+                                    current_e, n, delta, k, noise, dt)
+
+
+@kernel
+def navigation_step_in_place(nav_params, nav_state, truth, current_n, current_e, n, delta,
+                             k, noise, dt):
+    """:func:`navigation_step` writing the true position of step ``k`` into
+    ``nav_state.pos_buffer`` itself, which the returned state shares: nothing is
+    allocated. For loops that own the buffer (:func:`own_nav_state` once per run); the
+    estimate is :func:`navigation_step`'s to the last bit."""
     L = nav_params.gps_latency_steps
     size = L + 1
-    buf = nav_state.pos_buffer.copy()
+    buf = nav_state.pos_buffer
     slot = k % size
     buf[slot, 0] = truth.x
     buf[slot, 1] = truth.y
     old = (slot + 1) % size  # written at step k - L
-    st = nav_state.ekf
+    st, event, sol = _filter_step(nav_params, nav_state.ekf, truth.psi, truth.r, n, delta, k,
+                                  noise, dt, buf[old, 0], buf[old, 1])
+    return NavState(st, buf, event), sol
+
+
+@borrowing_kernel
+def _filter_step(nav_params, st, psi, r, n, delta, k, noise, dt, gps_x, gps_y):
+    """Steps 2-4 of the module doc on a :class:`~usvgnc.navigation.ekf.CompactEkfState`:
+    ``ekf_predict``, then the measurements of step ``k`` (the GPS reads the delayed true
+    position ``gps_x``, ``gps_y``) through ``ekf_update_gps``, ``ekf_update_compass``,
+    ``ekf_update_gyro``, run on one stack copy of the state. Returns ``(state, gps_event,
+    NavSolution)``; nothing here counts references (all records hold numbers only)."""
+    p = nav_params.ekf
+    xs = _vec()
+    P = _mat()
+    _load(st, xs, P)
+    fl = _flags(st)
     if k > 0:
-        st = ekf_predict(nav_params.ekf, st, n, delta, dt)
-    m = measure(nav_params.sensors, noise, k, truth.psi, truth.r, buf[old, 0], buf[old, 1])
+        _check_dt(dt)
+        if dt != 0.0:
+            _predict_into(p, xs, P, n, delta, dt)
+            fl = (fl[0], fl[1] + dt, fl[2], fl[3], fl[4], fl[5], fl[6])
+    m = measure(nav_params.sensors, noise, k, psi, r, gps_x, gps_y)
     event = GPS_NONE
     if m.gps_ok:
-        st, ok = ekf_update_gps(nav_params.ekf, st, m.gps_x, m.gps_y)
+        fl, ok = _gps_into(p, fl, xs, P, m.gps_x, m.gps_y)
         event = GPS_ACCEPTED if ok else GPS_REJECTED
     if m.compass_ok:
-        st, _ = ekf_update_compass(nav_params.ekf, st, m.psi)
+        fl, _ = _compass_into(p, fl, xs, P, m.psi)
     if m.gyro_ok:
-        st, _ = ekf_update_gyro(nav_params.ekf, st, m.r)
-    return NavState(st, buf, event), ekf_solution(st)
+        fl, _ = _gyro_into(p, fl, xs, P, m.r)
+    st = _compact(xs, P, fl)
+    return st, event, _solution(st)
 
 
 class NavReplay(NamedTuple):
@@ -202,15 +261,20 @@ class NavReplay(NamedTuple):
 
 @standalone_kernel
 def _replay(nav_params, nav_state, truth, current, noise, dt, xhat, P, event, age):
+    xs = _vec()
+    Pk = _mat()
+    nav_state = own_nav_state(nav_state)
     for k in range(truth.shape[0]):
         veh = VehicleState(truth[k, 0], truth[k, 1], truth[k, 2], truth[k, 3], truth[k, 4],
                            truth[k, 5], truth[k, 6], truth[k, 7])
-        nav_state, _ = navigation_step(nav_params, nav_state, veh, current[k, 0],
-                                       current[k, 1], veh.n, veh.delta, k, noise, dt)
+        nav_state, _ = navigation_step_in_place(nav_params, nav_state, veh, current[k, 0],
+                                                current[k, 1], veh.n, veh.delta, k, noise,
+                                                dt)
+        _load(nav_state.ekf, xs, Pk)
         for i in range(NX):
-            xhat[k, i] = nav_state.ekf.xhat[i]
+            xhat[k, i] = xs[i]
             for j in range(NX):
-                P[k, i, j] = nav_state.ekf.P[i, j]
+                P[k, i, j] = Pk[i, j]
         event[k] = nav_state.gps_event
         age[k] = nav_state.ekf.gps_age_s
     return nav_state

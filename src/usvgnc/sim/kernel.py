@@ -23,9 +23,14 @@ Per step of ``dt``:
    Charlie).
 
 The single-vehicle simulator (:mod:`usvgnc.sim.simulate`) and the batched runner
-(:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step` with the
-EKF; with ideal navigation, their loops run :func:`ideal_navigation` then
+(:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step_owned` with
+the EKF; with ideal navigation, their loops run :func:`ideal_navigation` then
 :func:`after_navigation` (steps 2-5, the second half of :func:`closed_loop_step` too).
+
+With the EKF, the only array a run's state holds is the GPS latency buffer of its
+navigation state: a run takes its own copy once (:func:`own_navigation`) and the step
+then writes into it (:func:`~usvgnc.navigation.step.navigation_step_in_place`), so the
+EKF loops allocate nothing and run, like the ideal ones, without reference counting.
 
 Why the ideal loops write those two calls out rather than call a step function: a loop
 that never runs the EKF keeps its state in registers (1.4x faster per step), and every
@@ -44,7 +49,7 @@ from usvgnc.control.contract import plant_control
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.mission import guidance_step
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
-from usvgnc.navigation.step import navigation_step
+from usvgnc.navigation.step import navigation_step_in_place, own_nav_state
 from usvgnc.vehicles.plant import plant_actuate, plant_columns, plant_inputs, plant_step
 
 __all__ = [
@@ -55,7 +60,9 @@ __all__ = [
     "SimState",
     "after_navigation",
     "closed_loop_step",
+    "closed_loop_step_owned",
     "ideal_navigation",
+    "own_navigation",
     "record_ekf",
     "record_ideal",
     "run_closed_loop",
@@ -147,11 +154,12 @@ def ideal_navigation(veh, current_n, current_e):
 @kernel
 def _navigate(sp, noise, st, truth):
     """Navigation solution for this step and the new navigation state (``truth``: the
-    true state as a navigation solution, returned as is with ideal navigation)."""
+    true state as a navigation solution, returned as is with ideal navigation); the EKF's
+    latency buffer is updated in place."""
     if sp.nav_mode == NAV_EKF:
         a, b = plant_inputs(sp.vehicle, st.veh)
-        return navigation_step(sp.nav, st.nav, st.veh, sp.current_n, sp.current_e, a, b,
-                               st.step, noise, sp.dt)
+        return navigation_step_in_place(sp.nav, st.nav, st.veh, sp.current_n, sp.current_e,
+                                        a, b, st.step, noise, sp.dt)
     return st.nav, truth
 
 
@@ -174,14 +182,36 @@ def _degraded_references(sp, nav_state, nav, u_ref, r_ref, psi_hold, was_degrade
 
 
 @kernel
+def own_navigation(st):
+    """``st`` with its own copy of the navigation latency buffer (see
+    :func:`closed_loop_step_owned`)."""
+    return SimState(st.veh, st.gui, st.integral_u, st.integral_r, st.u_ref, st.r_ref,
+                    st.err, st.step, own_nav_state(st.nav), st.degraded, st.psi_hold)
+
+
+@kernel
 def closed_loop_step(sp, path, noise, st):
     """Advance the closed loop by ``sp.dt``.
 
     ``noise`` is the run's pre-drawn :class:`~usvgnc.navigation.sensors.SensorNoise` (unused
     with ideal navigation). Returns ``(new_state, record)`` where ``record`` holds the
     values of :data:`COLUMNS` at the start of the step (state at t, references and
-    actuators applied over [t, t+dt]).
+    actuators applied over [t, t+dt]). ``st`` is not modified (with the EKF the new state
+    has a copy of its latency buffer: loops use :func:`closed_loop_step_owned`).
     """
+    if sp.nav_mode == NAV_EKF:
+        st = own_navigation(st)
+    # closed_loop_step_owned written out: a level of inlining fewer to compile
+    truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+    nav_state, nav = _navigate(sp, noise, st, truth)
+    return after_navigation(sp, path, st, nav_state, nav, truth)
+
+
+@kernel
+def closed_loop_step_owned(sp, path, noise, st):
+    """:func:`closed_loop_step` for a loop that owns ``st`` (:func:`own_navigation` once
+    per run): with the EKF, the new state shares the latency buffer of ``st``, written in
+    place; nothing is allocated."""
     truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
     nav_state, nav = _navigate(sp, noise, st, truth)
     return after_navigation(sp, path, st, nav_state, nav, truth)
@@ -250,9 +280,16 @@ def run_closed_loop(sp, path, noise, st, out):
 
 @standalone_kernel
 def record_ekf(sp, path, noise, st, out):
-    """:func:`run_closed_loop` with EKF navigation."""
+    """:func:`run_closed_loop` with EKF navigation (on a copy of the state's latency
+    buffer: ``st`` is not modified)."""
+    _record_ekf_owned(sp, path, noise, own_navigation(st), out)
+
+
+@borrowing_kernel
+def _record_ekf_owned(sp, path, noise, st, out):
+    """:func:`record_ekf`'s loop, on a state it owns (no reference counting)."""
     for k in range(out.shape[0]):
-        st, rec = closed_loop_step(sp, path, noise, st)
+        st, rec = closed_loop_step_owned(sp, path, noise, st)
         for j in range(len(rec)):
             out[k, j] = rec[j]
 
