@@ -114,7 +114,8 @@ class RuntimeSection(_Section):
 
     rate_hz: float = Field(10.0, gt=0, le=200, description="guidance rate (Hz)")
     take_control: bool = Field(False, description="switch the autopilot to GUIDED at start")
-    duration_s: float | None = Field(None, gt=0, description="stop after this long (s)")
+    duration_s: float | None = Field(None, gt=0, description="stop after this long (s), "
+                                     "counted from the first period")
     nav_timeout_s: float = Field(2.0, gt=0, le=60,
                                  description="no position for this long: failsafe (s)")
     live: bool = Field(True, description="show the live status table on the terminal")

@@ -202,6 +202,7 @@ class Runtime:
         self.origin: tuple[float, float] | None = None
         self.guidance: GuidanceRunner | None = None
         self._t0 = clock()
+        self._loop_t0 = self._t0  # the first period's deadline (set again by run())
         self._commanding = False
         self._ever_commanded = False
         self._failsafe: str | None = None
@@ -278,7 +279,7 @@ class Runtime:
         supervisor stops it or Ctrl-C; HOLD is asked for on every way out once commanded."""
         try:
             self.start()
-            next_deadline = self.clock()
+            next_deadline = self._loop_t0 = self.clock()  # duration_s counts from here
             while self._stop_reason is None:
                 now = self.clock()
                 if now < next_deadline:
@@ -349,7 +350,8 @@ class Runtime:
         self._timing(t, deadline)
         self.summary.steps += 1
         duration = self.cfg.runtime.duration_s
-        if duration is not None and t >= duration and self._stop_reason is None:
+        looped = (now - self._loop_t0) * self._time_scale
+        if duration is not None and looped >= duration and self._stop_reason is None:
             self._stop_reason = f"duration_s = {duration:g} s reached"
         if self.on_update is not None:
             self.on_update(self)
