@@ -14,7 +14,7 @@ The Python API (:mod:`usvgnc.api`)::
 Layers (an arrow reads "may be imported by")::
 
     geo -> paths -> guidance, control, vehicles -> navigation -> sim -> metrics
-        -> viz -> experiments -> api -> cli
+        -> viz -> experiments -> runtime -> api -> web -> cli
 
 ``simulate``, ``campaign``, ``Run`` and ``paths`` are loaded on first use, so that
 importing any part of the package (or ``usvgnc --version``) does not load them all.
@@ -25,14 +25,14 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-from usvgnc.errors import ConfigError, PathError, USVError
+from usvgnc.errors import ConfigError, OutputError, PathError, RunFault, USVError
 
 if TYPE_CHECKING:
     from usvgnc import paths
     from usvgnc.api import Run, campaign, simulate
 
-__all__ = ["ConfigError", "PathError", "Run", "USVError", "__version__", "campaign", "paths",
-           "simulate"]
+__all__ = ["ConfigError", "OutputError", "PathError", "Run", "RunFault", "USVError",
+           "__version__", "campaign", "paths", "simulate"]
 __version__ = "0.1.0"
 
 _LAZY = {"simulate": "usvgnc.api", "campaign": "usvgnc.api", "Run": "usvgnc.api"}

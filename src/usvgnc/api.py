@@ -17,9 +17,11 @@
 The command line is a shell over these functions: ``usvgnc simulate`` calls
 :func:`prepare`, :meth:`RunSetup.run` and :meth:`Run.save`, so a scenario gives the same
 numbers and files from Python and from the shell. Errors are
-:class:`~usvgnc.errors.ConfigError` (and its siblings) with the command line's one-line
-message; misuse of the functions themselves (a keyword that is no scenario section, an
-argument of the wrong type) is a :class:`TypeError`.
+:class:`~usvgnc.errors.ConfigError` (and its siblings: :class:`~usvgnc.errors.RunFault` for
+a run that leaves physics, :class:`~usvgnc.errors.OutputError` for an output that cannot
+be written) with the command line's one-line message; misuse of the functions themselves
+(a keyword that is no scenario section, an argument of the wrong type) is a
+:class:`TypeError`.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ from usvgnc.sim.kernel import (
     run_closed_loop,
 )
 from usvgnc.sim.scenario import Scenario, parse_scenario, read_toml
-from usvgnc.sim.simulate import build_sim, n_rows, path_arrays_for
+from usvgnc.sim.simulate import build_sim, check_run, n_rows, path_arrays_for
 from usvgnc.viz.runplot import plot_run
 
 __all__ = ["DEMO_SCENARIO", "SECTIONS", "ObjectPath", "Run", "RunSetup", "campaign", "prepare",
@@ -196,7 +198,8 @@ class Run:
 
         ``trajectory.csv`` (or ``.parquet``), ``columns.json`` (unit and meaning of every
         column), ``metrics.json``, ``plot.png``, the tracks asked for, and a marker file
-        ``.usvgnc``. Nothing is written when an option or the directory is refused.
+        ``.usvgnc``, all or none of them. Nothing is written when an option or the
+        directory is refused.
 
         Parameters
         ----------
@@ -224,6 +227,11 @@ class Run:
         ------
         ConfigError
             A bad option, a track without a geodetic origin, or a refused directory.
+        OutputError
+            The directory cannot be written (no permission, no space, a read-only file
+            system): one line naming it. The files are written all or none (staged, then
+            renamed into place), so nothing of this run is left there, and an earlier run
+            in it is untouched.
         """
         options = output_options(format, every, track, self.origin, self.source)
         check_out_dir(out_dir, force)
@@ -306,11 +314,19 @@ class RunSetup:
             return True
 
     def run(self) -> Run:
-        """Simulate; rows at ``t = 0, dt, ..., duration``."""
+        """Simulate; rows at ``t = 0, dt, ..., duration``.
+
+        Raises
+        ------
+        RunFault
+            The run left physics (a non-finite state, or a speed beyond
+            :data:`~usvgnc.sim.simulate.RUN_BOUNDS`): one line saying when and what.
+        """
         sp, arrays, st, noise = self._inputs
         out = allocate_record(n_rows(self.scenario))
         run_closed_loop(sp, arrays, noise, st, out)
         columns = {name: out[:, j] for j, name in enumerate(COLUMNS)}
+        check_run(columns, self.source, record=out)
         metrics = run_metrics(columns)
         frame = trajectory_frame(columns, _origin(self.scenario, self.path))
         return Run(frame, metrics, self.scenario, self.path, self.source)
@@ -424,6 +440,13 @@ def simulate(scenario: ScenarioLike = None, *, path: Path | Mapping | None = Non
     ConfigError
         A bad scenario: one line naming the file (``<scenario>`` for a dict), the key and
         the problem, the message of ``usvgnc simulate``.
+    RunFault
+        The run left physics: its state became non-finite, or the vehicle's speed over
+        ground or the virtual target's speed along the path exceeded its bound
+        (:data:`usvgnc.sim.simulate.RUN_BOUNDS`, 20 m/s). One line saying when and what,
+        e.g. ``scenario.toml: at t = 41.3 s the vehicle state became non-finite
+        (x = nan)``; no run is returned (``usvgnc simulate`` exits with status 3 and writes
+        nothing). :func:`usvgnc.sim.simulate.simulate` gives the raw record of such a run.
     TypeError
         A keyword that is no scenario section, or an argument of the wrong type.
 

@@ -1,9 +1,12 @@
 """``usvgnc campaign CAMPAIGN.toml --out DIR``: Monte Carlo campaigns.
 
 Registered on the main app by :func:`register`. Exit 0 on success; 2 on bad input (one
-line naming the file, the key and the problem); 1 when a started campaign cannot finish
+line naming the file, the key and the problem) and on an output directory that cannot be
+written (read-only, full: one line naming it); 1 when a started campaign cannot finish
 (one line; finished chunks are kept); 130 on Ctrl-C (finished chunks are kept). Running
-the same command again on the same ``--out`` resumes.
+the same command again on the same ``--out`` resumes: every chunk on disk is verified
+against the SHA-256 its manifest recorded, and one line on stderr says how many were
+verified and how many are computed, and why (a damaged chunk is recomputed, never used).
 
 Progress is counted in runs. The first chunk is a single run (with the automatic chunk
 size), since it is the one that compiles the kernels: the bar moves as soon as that is
@@ -39,12 +42,14 @@ def campaign(
     workers: Annotated[int | None, typer.Option(
         help="Worker processes of a local dask/ray cluster (default: all cores).")] = None,
     chunk_size: Annotated[int | None, typer.Option(
-        help="Runs per chunk (default: one run first, then about one second of work per "
-             "chunk); fixed when --out is created.")] = None,
+        help="Runs per chunk (default: one run first, then about five seconds of work per "
+             "chunk, from the modelled cost of the runs); fixed when --out is created.")]
+    = None,
 ) -> None:
     """Run a Monte Carlo campaign: writes runs.parquet and summary.md into --out.
 
-    Rerun on the same --out to resume: finished chunks are kept, never recomputed.
+    Rerun on the same --out to resume: finished chunks are verified (checksums) and kept;
+    only missing or damaged ones are computed.
     """
     try:
         from usvgnc.experiments.campaign import load_campaign, run_campaign

@@ -5,8 +5,10 @@ the Section 5 metrics (:mod:`usvgnc.experiments.compare`): writes ``DIR/compare.
 ``DIR/runs.csv``, ``DIR/report.md`` and ``DIR/figures/``, all computed before the first
 file is written. Without a spec file: every registered law and plant on the whole
 built-in suite.
-Exit 0 on success; 2 on bad input (one line naming the file, the key and the problem); 1
-when the dask cluster loses the work (one line); 130 on Ctrl-C.
+Everything is written all or nothing (staged, then renamed into place). Exit 0 on
+success; 2 on bad input (one line naming the file, the key and the problem) or an output
+directory that cannot be written (one line naming it); 1 when the dask cluster loses the
+work (one line); 130 on Ctrl-C (one line, nothing written).
 """
 
 from __future__ import annotations
@@ -43,6 +45,15 @@ def compare(
 ) -> None:
     """Compare guidance laws on identical scenarios: compare.csv, runs.csv, report.md and
     figures/ in --out."""
+    try:
+        from usvgnc.experiments.single import run_interruptible
+    except KeyboardInterrupt:
+        _fail(f"interrupted; nothing was written to {out}", code=130)
+    run_interruptible(lambda: _compare(spec, out, engine, address, workers), out, _fail)
+
+
+def _compare(spec: Path | None, out: Path | None, engine: str, address: str | None,
+             workers: int | None) -> None:
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -59,6 +70,7 @@ def compare(
         plan_comparison,
     )
     from usvgnc.experiments.engines import CampaignRunError
+    from usvgnc.experiments.single import check_out_dir
 
     if out is None:
         _fail("--out: missing required option (the output directory)")
@@ -72,6 +84,7 @@ def compare(
         _fail(f"--out: {out} exists and is not a directory")
     start = time.perf_counter()
     try:
+        check_out_dir(out, foreign_ok=True, probe=True)
         plan = (load_compare(spec) if spec is not None
                 else plan_comparison(parse_compare({}, "<built-in suite>"), "<built-in suite>"))
         console.print(f"Comparing {plan.matrix}: {plan.n_runs} runs ({plan.n_simulations} "
@@ -91,14 +104,12 @@ def compare(
             except BaseException:
                 bar.live.transient = True  # the error line alone, not a stale bar
                 raise
-    except KeyboardInterrupt:
-        _fail("interrupted; nothing was written", code=130)
     except CampaignRunError as exc:
         _fail(str(exc), code=1)
     except USVError as exc:
         _fail(str(exc))
     except OSError as exc:
-        _fail(f"{out}: cannot write ({exc})")
+        _fail(f"{out}: cannot write ({exc.strerror or exc}); nothing was written there")
     n_fig = 2 * len(comp.plan.scenarios)
     console.print(f"Wrote {out}/compare.csv, runs.csv, report.md and {n_fig} figures in "
                   f"{time.perf_counter() - start:.1f} s", soft_wrap=True)

@@ -1,7 +1,10 @@
 """``usvgnc`` command line: a shell over :mod:`usvgnc.api` and the experiments.
 
 Exit status 0 on success, 2 on bad input with one line naming the file, the key and what
-is wrong (never a traceback).
+is wrong (never a traceback), or on an output directory that cannot be written (one line
+naming it; nothing is left there); ``simulate`` exits 3 when the run leaves physics (a
+non-finite state, a speed beyond its bound: one line saying when and what, nothing
+written); 130 on Ctrl-C (one line; no partial output).
 """
 
 from __future__ import annotations
@@ -76,7 +79,20 @@ def simulate(
 ) -> None:
     """Simulate one run: trajectory (with columns.json: unit and meaning of each column),
     metrics.json and plot.png in --out."""
+    try:
+        from usvgnc.experiments.single import run_interruptible
+    except KeyboardInterrupt:
+        _fail(f"interrupted; nothing was written to {out}", code=130)
+    run_interruptible(lambda: _simulate(scenario, out, fmt, every, track or [], force, mcap),
+                      out, _fail)
+
+
+def _simulate(scenario: Path | None, out: Path, fmt: str, every: int, track: list[str],
+              force: bool, mcap: Path | None) -> None:
+    """The work of ``usvgnc simulate``: exit 2 on bad input or an output that cannot be
+    written, 3 when the run leaves physics (one line each)."""
     from usvgnc.api import prepare
+    from usvgnc.errors import RunFault
     from usvgnc.experiments.single import check_out_dir, output_options
     from usvgnc.runtime.log import check_log_file
 
@@ -86,8 +102,8 @@ def simulate(
                           "bell-shaped path.")
         with console.status("Reading the scenario, building the path..."):
             setup = prepare(scenario)
-        output_options(fmt, every, track or (), setup.scenario.geodetic_origin, setup.source)
-        check_out_dir(out, force)
+        output_options(fmt, every, track, setup.scenario.geodetic_origin, setup.source)
+        check_out_dir(out, force, probe=True)
         if mcap is not None:
             check_log_file(mcap)
         sc = setup.scenario
@@ -95,14 +111,16 @@ def simulate(
             console.print(COMPILE_NOTE)
         with console.status("Simulating..."):
             run = setup.run()
-            run.save(out, format=fmt, every=every, track=track or (), force=force)
+            run.save(out, format=fmt, every=every, track=track, force=force)
             if mcap is not None:
                 run.save_mcap(mcap)
+    except RunFault as exc:
+        _fail(str(exc), code=3)
     except USVError as exc:
         _fail(str(exc))
     metrics = run.metrics
     written = [f"trajectory.{fmt}", "columns.json", "metrics.json", "plot.png",
-               *(f"track.{t}" for t in dict.fromkeys(track or ()))]
+               *(f"track.{t}" for t in dict.fromkeys(track))]
     console.print(f"Wrote {', '.join(written)} in {out}", soft_wrap=True, highlight=False)
     if mcap is not None:
         console.print(f"Wrote the MCAP log {mcap}", soft_wrap=True, highlight=False)

@@ -4,8 +4,10 @@ Registered on the main app by :func:`register`. Reads a run's MCAP log (``usvgnc
 ``usvgnc sitl`` + ``run``, ``usvgnc simulate --mcap``), even one cut short by a crash, and
 writes the files of ``usvgnc simulate`` (:mod:`usvgnc.runtime.replay`). Problems found in
 the log (not closed, damaged records) are warnings on stderr and in ``metrics.json``.
-Exit 0 on success; 2 on bad input (no such file, not an MCAP file, not a run log, a bad
-option or directory: one line).
+The files are written all or nothing (staged, then renamed into place). Exit 0 on
+success; 2 on bad input (no such file, not an MCAP file, not a run log, a bad option or
+directory, a directory that cannot be written: one line); 130 on Ctrl-C (one line,
+nothing written).
 """
 
 from __future__ import annotations
@@ -36,11 +38,22 @@ def replay(
 ) -> None:
     """Replay a run's MCAP log: trajectory.csv, columns.json, metrics.json (with the log's
     events and loop timing under "runtime") and plot.png in --out."""
+    try:
+        from usvgnc.experiments.single import run_interruptible
+    except KeyboardInterrupt:
+        _fail(f"interrupted; nothing was written to {out}", code=130)
+    run_interruptible(lambda: _replay(log, out, fmt, every, force), out, _fail)
+
+
+def _replay(log: Path, out: Path | None, fmt: str, every: int, force: bool) -> None:
+    from usvgnc.experiments.single import check_out_dir, output_options
     from usvgnc.runtime.replay import replay_to_dir
 
     if out is None:
         _fail("--out: missing required option (the output directory)")
     try:
+        output_options(fmt, every, (), None, str(log))  # first, as replay_to_dir
+        check_out_dir(out, force, probe=True)
         with console.status(f"Replaying {log}..."):
             result = replay_to_dir(log, out, format=fmt, every=every, force=force)
     except USVError as exc:

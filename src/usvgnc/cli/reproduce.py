@@ -2,7 +2,9 @@
 
 Registered on the main app by :func:`register`. Runs the paper's Section 5 campaign in
 simulation and writes ``DIR/report.md``, ``DIR/tables/*.csv`` and ``DIR/figures/*.png``
-(:mod:`usvgnc.experiments.reproduce`). Exit 0 on success; 2 on bad input, with one line.
+(:mod:`usvgnc.experiments.reproduce`), all or nothing. Exit 0 on success; 2 on bad input
+or an output directory that cannot be written, with one line; 3 when a run leaves physics
+(one line); 130 on Ctrl-C (one line, nothing written).
 """
 
 from __future__ import annotations
@@ -40,10 +42,21 @@ def reproduce(
     = False,
 ) -> None:
     """Reproduce the paper's Section 5 in simulation: report.md, tables/ and figures/."""
+    try:
+        from usvgnc.experiments.single import run_interruptible
+    except KeyboardInterrupt:
+        _fail(f"interrupted; nothing was written to {out}", code=130)
+    run_interruptible(lambda: _reproduce(out, quick, navigation, seed, calibrated), out, _fail)
+
+
+def _reproduce(out: Path | None, quick: bool, navigation: str, seed: int,
+               calibrated: bool) -> None:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from usvgnc.errors import RunFault
     from usvgnc.experiments.reproduce import NAVIGATION_MODES
     from usvgnc.experiments.reproduce import reproduce as run
+    from usvgnc.experiments.single import check_out_dir
 
     if out is None:
         _fail("--out: missing required option (the output directory)")
@@ -52,6 +65,10 @@ def reproduce(
               f"(got {navigation!r})")
     if out.exists() and not out.is_dir():
         _fail(f"--out: {out} exists and is not a directory")
+    try:
+        check_out_dir(out, foreign_ok=True, probe=True)
+    except USVError as exc:
+        _fail(str(exc))
     bar = Progress(TextColumn("{task.description:<24}"), BarColumn(),
                    TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
                    console=err_console)
@@ -71,12 +88,18 @@ def reproduce(
     start = time.perf_counter()
     try:
         with bar:
-            run(out, quick=quick, navigation=navigation, seed=seed, overrides=overrides,
-                progress=progress)
+            try:
+                run(out, quick=quick, navigation=navigation, seed=seed, overrides=overrides,
+                    progress=progress)
+            except BaseException:
+                bar.live.transient = True  # the error line alone, not a stale bar
+                raise
+    except RunFault as exc:
+        _fail(str(exc), code=3)
     except USVError as exc:
         _fail(str(exc))
     except OSError as exc:
-        _fail(f"{out}: cannot write ({exc})")
+        _fail(f"{out}: cannot write ({exc.strerror or exc}); nothing was written there")
     console.print(f"Wrote {out}/report.md, {out}/tables/ and {out}/figures/ "
                   f"in {time.perf_counter() - start:.1f} s", soft_wrap=True)
 

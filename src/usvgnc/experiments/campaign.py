@@ -30,22 +30,38 @@ naming the campaign file and the dotted key.
 
 Output directory::
 
-    DIR/manifest.json             pins the campaign (hash of the resolved run table)
-                                  and its chunk layout
-    DIR/chunks/chunk-00000.parquet  one file per finished chunk, written atomically
+    DIR/manifest.json             pins the campaign (hash of the resolved run table), its
+                                  chunk layout and the SHA-256 of every finished chunk
+    DIR/chunks/chunk-00000.parquet  one file per finished chunk
+    DIR/chunks/manifest-copy.json   a second copy of the manifest
     DIR/runs.parquet              all runs, sorted by run_id (assembled at the end)
     DIR/summary.md, DIR/plot-*.png
 
 Columns of ``runs.parquet``: ``run_id``, ``seed``, every swept key (non-scalar values as
 JSON text), then every metric of :func:`usvgnc.metrics.basic.run_metrics` (float64 where
-a metric can be missing, missing = null). Re-running on the same directory skips the
-finished chunks; a directory holding another campaign is refused.
+a metric can be missing, missing = null). Re-running on the same directory resumes; a
+directory holding another campaign is refused.
+
+Integrity: every file is written atomically (a temporary file in the same folder,
+``fsync``, rename, ``fsync`` of the folder; the temporary file is removed on every exit
+path, and stale ones of a killed process are removed on resume). A chunk is written first,
+then the manifest that records its SHA-256 and size (and then the copy), so a chunk is
+trusted only once its checksum is on disk. The manifest carries the SHA-256 of its own
+content (``manifest_sha256``, over its canonical JSON). On resume every chunk is verified:
+one without a manifest entry, missing, truncated, with another checksum, or that is not
+the chunk of this campaign and layout is recomputed, never read; a damaged manifest is
+replaced by its copy (or, both damaged, every chunk is recomputed, once a chunk's own
+metadata shows that the directory holds this campaign). One log line says how many chunks
+were verified and how many are computed, and why.
 
 Chunk layout: chunk 0 holds the first ``first_chunk_size`` runs, every later chunk
 ``chunk_size`` runs (the last one what is left). With the automatic chunk size the first
 chunk is a single run (:data:`FIRST_CHUNK_RUNS`): the first chunk is the one that compiles
 the kernels, so a small one lets progress show within seconds of the compilation instead
-of after a whole chunk. An explicit chunk size applies to every chunk.
+of after a whole chunk. An explicit chunk size applies to every chunk. The automatic size
+(:func:`auto_chunk_size`) comes from the modelled cost of the campaign's runs
+(:func:`run_cost`): about :data:`TARGET_CHUNK_S` of wall time per chunk, so that a kill
+loses at most about :data:`MAX_LOST_S` of work.
 """
 
 from __future__ import annotations
@@ -71,34 +87,43 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 import usvgnc
 from usvgnc._validation import first_error, one_line
-from usvgnc.errors import ConfigError
+from usvgnc.errors import ConfigError, OutputError
 from usvgnc.experiments.engines import (
     CampaignRunError,
     ChunkTask,
     make_engine,
     with_overrides,
 )
-from usvgnc.sim.scenario import build_path, parse_scenario, read_toml
+from usvgnc.sim.scenario import Scenario, build_path, parse_scenario, read_toml
+from usvgnc.sim.simulate import n_rows
 
 __all__ = [
+    "STEP_COSTS",
     "Campaign",
     "CampaignResult",
     "CampaignSpec",
     "CampaignStore",
+    "RunCost",
+    "StepCosts",
     "auto_chunk_size",
+    "chunk_runs",
     "load_campaign",
     "parse_campaign",
     "run_campaign",
+    "run_cost",
     "write_summary",
 ]
 
 CAMPAIGN_FORMAT = "usvgnc-campaign/1"
-NOMINAL_STEPS_PER_S = 6.0e6
-"""Vehicle-steps per second of the batched closed loop on one core, used to size chunks
-(measured about 6e6 with :func:`usvgnc.experiments.batch.run_batch` on one thread, ideal
-navigation; the EKF is slower, so its chunks take longer)."""
-TARGET_CHUNK_S = 1.0
-"""Wanted compute time of one chunk (s): big enough to hide scheduling costs."""
+TARGET_CHUNK_S = 5.0
+"""Wanted wall time of one chunk (s). The local engine runs one chunk while it writes the
+one before, so a kill loses at most two chunks: 2 x 5 s = :data:`MAX_LOST_S`."""
+MAX_LOST_S = 10.0
+"""Work (s of wall time) a kill may lose with the automatic chunk size, unless a single
+run takes longer."""
+CHUNKS_PER_WORKER = 4
+"""With several chunks at once (dask, ray), at least this many chunks per worker, so that
+the workers share the work to its end."""
 MAX_CHUNK_RUNS = 10_000
 FIRST_CHUNK_RUNS = 1
 """Runs in the first chunk of a campaign with the automatic chunk size: the compilation of
@@ -222,6 +247,101 @@ def parse_campaign(data: dict, source: str = "<campaign>") -> CampaignSpec:
     return spec
 
 
+# --------------------------------------------------------------------- cost model
+
+
+@dataclass(frozen=True)
+class StepCosts:
+    """Constants of the cost model of one navigation mode (CPU seconds on one core)."""
+
+    run_s: float
+    """Per run, in Python: scenario validation, building the vehicle (for the EKF, drawing
+    its sensor noise), metrics."""
+    step_s: float
+    """Per step in the compiled loop: dynamics, controllers, metrics (EKF: prediction)."""
+    guidance_s: float
+    """Per guidance update (law, speed policy, path query)."""
+    sample_s: float
+    """Per sensor sample folded in by the EKF (GPS, compass, gyro)."""
+
+
+STEP_COSTS = {
+    "ideal": StepCosts(run_s=5.0e-4, step_s=8.4e-8, guidance_s=9.6e-8, sample_s=0.0),
+    "ekf": StepCosts(run_s=9.1e-4, step_s=3.8e-7, guidance_s=8.9e-8, sample_s=7.5e-8),
+}
+"""The cost model's constants, by navigation mode (see :func:`run_cost`).
+
+Fitted by least squares to the CPU time (``time.process_time``, robust to other load) of
+:func:`~usvgnc.experiments.engines.run_chunk` on one thread (``NUMBA_NUM_THREADS=1``),
+chunks of 12 runs, best of 5, kernels compiled beforehand, the paper's law on Charlie
+approaching the bell path with speed adaptation, on the development machine (one core of
+an Intel Xeon; 2 cores), with the in-place EKF: 7 ideal settings (duration 10-1000 s,
+dt 0.01-0.1 s, guidance 1-100 Hz) within 14 % of the measurements, 9 EKF settings (also
+GPS 1-10 Hz, compass 1-100 Hz, gyro 0-100 Hz) within 8 %. Not fitted: the Otter, the L1
+law and no speed adaptation came within -23 % to +12 % (ideal) and -14 % to -2 % (EKF).
+At dt = 0.1 s with the default sensors an EKF step costs 0.63 us, 3.5 times an ideal one
+(0.18 us); a 300 s run 2.7 times (2.8 ms against 1.0 ms). When the kernels change, refit:
+``tests/experiments/test_campaign_store.py`` fails when a measured chunk costs more than
+twice the model (it would break :data:`MAX_LOST_S`) or less than a quarter of it."""
+
+
+@dataclass(frozen=True)
+class RunCost:
+    """Modelled cost of a run (CPU seconds on one core): ``serial_s`` in Python (one
+    thread, holding the GIL), ``kernel_s`` in the compiled loop (threads run in parallel)."""
+
+    serial_s: float
+    kernel_s: float
+
+    @property
+    def total_s(self) -> float:
+        return self.serial_s + self.kernel_s
+
+    def wall_s(self, threads: int = 1) -> float:
+        """Wall time per run when ``threads`` runs of a chunk are computed at once."""
+        return self.serial_s + self.kernel_s / max(threads, 1)
+
+
+def run_cost(sc: Scenario) -> RunCost:
+    """Modelled cost of one run of a validated scenario (see :data:`STEP_COSTS`)::
+
+        cost = run_s + n * (step_s + guidance_s * g + sample_s * m)
+
+    with ``n = duration / dt`` steps, ``g = 1 / round(1 / (guidance.rate_hz * dt))``
+    guidance updates per step and ``m = sum(min(1, rate * dt))`` sensor samples per step
+    over the GPS, compass and gyro rates (EKF only; a sensor gives at most one sample per
+    step). ``run_s`` is the serial part.
+    """
+    c = STEP_COSTS[sc.navigation.mode]
+    dt = sc.simulation.dt
+    n = n_rows(sc)
+    g = 1.0 / max(1, round(1.0 / (sc.guidance.rate_hz * dt)))
+    nv = sc.navigation
+    m = sum(min(1.0, rate * dt) for rate in (nv.gps_rate_hz, nv.compass_rate_hz,
+                                             nv.gyro_rate_hz))
+    per_step = c.step_s + c.guidance_s * g + c.sample_s * m
+    return RunCost(c.run_s, n * per_step)
+
+
+def chunk_runs(cost: RunCost, n_runs: int, threads: int = 1, workers: int = 1) -> int:
+    """Runs per chunk for a chunk of about :data:`TARGET_CHUNK_S` of wall time.
+
+    ``threads``: runs of a chunk computed at once (the local engine's threads); ``workers``:
+    chunks computed at once (dask, ray). ``k = floor(TARGET_CHUNK_S / cost.wall_s(threads))``,
+    at least ``threads`` (a run is never split: one longer than the target gives a chunk of
+    one run per thread), at most ``n_runs // (CHUNKS_PER_WORKER * workers)`` with
+    several workers, :data:`MAX_CHUNK_RUNS` and ``n_runs``; at least 1. The threads are
+    taken to share the compiled part perfectly (measured: 2,000 EKF runs on 2 busy cores
+    took 1.2 times the modelled wall time, within the factor 2 between the target and
+    :data:`MAX_LOST_S`).
+    """
+    threads, workers = max(threads, 1), max(workers, 1)
+    runs = max(math.floor(TARGET_CHUNK_S / max(cost.wall_s(threads), 1e-12)), threads)
+    if workers > 1:
+        runs = min(runs, n_runs // (CHUNKS_PER_WORKER * workers))
+    return max(1, min(runs, MAX_CHUNK_RUNS, n_runs))
+
+
 # ----------------------------------------------------------------------- campaign
 
 
@@ -286,7 +406,8 @@ class Campaign:
     random_keys: tuple[str, ...]
     samples: np.ndarray
     seeds: np.ndarray
-    mean_steps: float
+    run_cost: RunCost
+    """Modelled cost of the costliest run (each part the largest over the runs)."""
     file_digests: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -407,23 +528,24 @@ def load_campaign(file: str | FsPath) -> Campaign:
     else:
         samples = np.empty((1, 0))
     draft = Campaign(file, spec, base_file, base, grid_keys, grid_points, random_keys,
-                     samples, seeds, mean_steps=0.0)
-    mean_steps, digests = _validate_runs(draft)
+                     samples, seeds, run_cost=RunCost(0.0, 0.0))
+    cost, digests = _validate_runs(draft)
     return Campaign(file, spec, base_file, base, grid_keys, grid_points, random_keys,
-                    samples, seeds, mean_steps=mean_steps, file_digests=digests)
+                    samples, seeds, run_cost=cost, file_digests=digests)
 
 
-def _validate_runs(c: Campaign) -> tuple[float, dict[str, str]]:
+def _validate_runs(c: Campaign) -> tuple[RunCost, dict[str, str]]:
     """Validate every distinct run (replicates differ by seed only); build its paths.
 
-    Returns the mean number of steps per run and the digests of the path files used.
+    Returns the modelled cost of the costliest run (:func:`run_cost`, each part the largest
+    over the runs) and the digests of the path files used.
     """
     try:
         parse_scenario(c.base, str(c.base_file))
         base_error = None
     except ConfigError as exc:
         base_error = exc
-    steps = []
+    serial_s = kernel_s = 0.0
     paths: dict[str, Any] = {}
     for g, m in itertools.product(range(len(c.grid_points)), range(c.n_samples)):
         over = dict(zip(c.keys, c.point_values(g, m), strict=True))
@@ -442,7 +564,8 @@ def _validate_runs(c: Campaign) -> tuple[float, dict[str, str]]:
                 values = ", ".join(f"{k} = {v!r}" for k, v in over.items())
                 raise ConfigError(f"{exc} [at {values}]") from None
             raise
-        steps.append(sc.simulation.duration / sc.simulation.dt)
+        cost = run_cost(sc)
+        serial_s, kernel_s = max(serial_s, cost.serial_s), max(kernel_s, cost.kernel_s)
         paths.setdefault(_json(sc.path.model_dump(mode="json")), sc.path)
     path_swept = any(k == "path" or k.startswith("path.") for k in c.keys)
     source = str(c.file) if path_swept else str(c.base_file)
@@ -453,28 +576,141 @@ def _validate_runs(c: Campaign) -> tuple[float, dict[str, str]]:
             f = FsPath(section.file)
             f = f if f.is_absolute() else c.base_dir / f
             digests[section.file] = hashlib.sha256(f.read_bytes()).hexdigest()
-    return float(np.mean(steps)), digests
+    return RunCost(serial_s, kernel_s), digests
 
 
-def auto_chunk_size(campaign: Campaign) -> int:
-    """Runs per chunk for about :data:`TARGET_CHUNK_S` of compute on one core."""
-    runs = math.ceil(TARGET_CHUNK_S * NOMINAL_STEPS_PER_S / max(campaign.mean_steps, 1.0))
-    return max(1, min(runs, MAX_CHUNK_RUNS, campaign.n_runs))
+def auto_chunk_size(campaign: Campaign, threads: int = 1, workers: int = 1) -> int:
+    """:func:`chunk_runs` for the costliest run of the campaign (:attr:`Campaign.run_cost`),
+    so that no chunk takes much longer than :data:`TARGET_CHUNK_S`."""
+    return chunk_runs(campaign.run_cost, campaign.n_runs, threads, workers)
 
 
 # -------------------------------------------------------------------------- store
 
 
+_TMP_RE = re.compile(r"^\..+\.\d+\.tmp$")
+MAX_MANIFEST_BYTES = 256 * 2**20
+"""A manifest larger than this is not read (damaged)."""
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """Write ``data`` to the file descriptor ``fd`` (all of it, or raise OSError)."""
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _fsync_dir(folder: FsPath) -> None:
+    """Make a rename in ``folder`` durable (POSIX; nothing to do elsewhere)."""
+    if os.name != "posix":
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def _write_atomic(path: FsPath, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically and durably: a temporary file in the same
+    folder, ``fsync``, rename over ``path``, ``fsync`` of the folder. The temporary file
+    never survives: it is removed on every exit path (errors and interrupts included)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        try:
+            _write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+        _fsync_dir(path.parent)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):  # name the file meant, not the temporary one
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
+
+
+@contextlib.contextmanager
+def _writing(out_dir: FsPath) -> Iterator[None]:
+    """Turn an OSError while writing into ``out_dir`` into one :class:`OutputError` line
+    naming the directory, the file and the system's reason (read-only, full...)."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as exc:
+        what = ""
+        if exc.filename is not None:
+            name = FsPath(os.fsdecode(exc.filename))
+            with contextlib.suppress(ValueError):
+                name = name.relative_to(out_dir)
+            what = "" if name == FsPath() else f" {name}"
+        raise OutputError(f"{out_dir}: cannot write{what}: "
+                          f"{exc.strerror or exc}") from None
 
 
 def _parquet_bytes(table: pa.Table) -> bytes:
     buf = io.BytesIO()
     pq.write_table(table, buf)
     return buf.getvalue()
+
+
+def _canonical(doc: Mapping) -> bytes:
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode()
+
+
+def _sealed(doc: Mapping) -> bytes:
+    """The manifest file: ``doc`` and the SHA-256 of its canonical JSON."""
+    body = {k: v for k, v in doc.items() if k != "manifest_sha256"}
+    seal = hashlib.sha256(_canonical(body)).hexdigest()
+    return (json.dumps({**body, "manifest_sha256": seal}, indent=1) + "\n").encode()
+
+
+def _read_sealed(file: FsPath) -> tuple[dict | None, str]:
+    """A manifest file and its problem: ``(doc, "")`` when intact, ``(None, why)`` when
+    missing or damaged (unreadable, not JSON, not an object, wrong self-checksum)."""
+    try:
+        if file.stat().st_size > MAX_MANIFEST_BYTES:
+            return None, f"larger than {MAX_MANIFEST_BYTES} bytes"
+        text = file.read_bytes().decode("utf-8")
+        doc = json.loads(text)
+    except FileNotFoundError:
+        return None, "missing"
+    except OSError as exc:
+        return None, f"unreadable ({exc.strerror or exc})"
+    except (ValueError, RecursionError):  # bad UTF-8 or JSON (UnicodeDecodeError is one)
+        return None, "not valid JSON"
+    if not isinstance(doc, dict) or not isinstance(doc.get("manifest_sha256"), str):
+        return None, "no checksum of its own"
+    body = {k: v for k, v in doc.items() if k != "manifest_sha256"}
+    if hashlib.sha256(_canonical(body)).hexdigest() != doc["manifest_sha256"]:
+        return None, "its checksum does not match its content"
+    return doc, ""
+
+
+def _entries(doc: Mapping) -> dict[int, dict]:
+    """The chunk entries of an intact manifest: ``{index: {"sha256", "bytes"}}``."""
+    chunks = doc.get("chunks", {})
+    out = {}
+    if isinstance(chunks, Mapping):
+        for key, entry in chunks.items():
+            if (isinstance(key, str) and key.isdigit() and isinstance(entry, Mapping)
+                    and isinstance(entry.get("sha256"), str)
+                    and isinstance(entry.get("bytes"), int)):
+                out[int(key)] = {"sha256": entry["sha256"], "bytes": entry["bytes"]}
+    return out
+
+
+def _chunk_campaign_hash(file: FsPath) -> str | None:
+    """The campaign hash in an untrusted chunk file's metadata; None if unreadable."""
+    try:
+        meta = pq.read_metadata(file).metadata or {}
+        return meta.get(b"usvgnc.campaign_hash", b"").decode("ascii") or None
+    except Exception:  # any damage: pyarrow, OSError, decoding
+        return None
 
 
 @dataclass
@@ -487,14 +723,25 @@ class CampaignStore:
     chunk_size: int
     first_chunk_size: int | None = None
     """Runs in chunk 0; None: ``chunk_size`` like every other chunk."""
+    entries: dict[int, dict] = field(default_factory=dict)
+    """SHA-256 and size of every chunk recorded in the manifest (trusted after
+    :meth:`verify`)."""
+    notes: list[str] = field(default_factory=list)
+    """What opening the directory found (a damaged manifest), for the resume line."""
 
     MANIFEST = "manifest.json"
+    MANIFEST_COPY = "manifest-copy.json"
     RUNS = "runs.parquet"
     SUMMARY = "summary.md"
 
     @property
     def chunk_dir(self) -> FsPath:
         return self.out_dir / "chunks"
+
+    @property
+    def manifest_files(self) -> tuple[FsPath, FsPath]:
+        """The manifest and its copy."""
+        return self.out_dir / self.MANIFEST, self.chunk_dir / self.MANIFEST_COPY
 
     @property
     def _first(self) -> int:
@@ -518,46 +765,104 @@ class CampaignStore:
 
     @classmethod
     def open(cls, out_dir: FsPath, campaign: Campaign, chunk_size: int | None = None,
-             log: Callable[[str], None] | None = None) -> CampaignStore:
-        """Create the directory and manifest, or check that they hold this campaign."""
+             log: Callable[[str], None] | None = None, *, threads: int = 1,
+             workers: int = 1) -> CampaignStore:
+        """Create the directory and manifest, or check that they hold this campaign.
+
+        ``threads``, ``workers``: the engine's parallelism, for :func:`auto_chunk_size`
+        (used only when the directory is created without a ``chunk_size``). An OSError
+        while writing becomes one :class:`~usvgnc.errors.OutputError` line naming the
+        directory.
+        """
         out_dir = FsPath(out_dir)
         if out_dir.exists() and not out_dir.is_dir():
             raise ConfigError(f"{out_dir}: --out is not a directory")
+        with _writing(out_dir):
+            return cls._open(out_dir, campaign, chunk_size, log, threads, workers)
+
+    @classmethod
+    def _open(cls, out_dir, campaign, chunk_size, log, threads, workers) -> CampaignStore:
         digest = campaign.digest()
-        manifest_file = out_dir / cls.MANIFEST
-        if manifest_file.exists():
-            try:
-                manifest = json.loads(manifest_file.read_text(encoding="utf-8"))
-                old_digest, old_size = manifest["campaign_hash"], int(manifest["chunk_size"])
-                old_first = int(manifest.get("first_chunk_size", old_size))
-                old_version = manifest.get("usvgnc_version")
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                raise ConfigError(f"{manifest_file}: unreadable campaign manifest "
-                                  f"({exc}); use another --out") from None
-            if old_digest != digest:
-                raise ConfigError(
-                    f"{out_dir}: holds a different campaign (from "
-                    f"{manifest.get('campaign', '?')}); use another --out or remove it")
-            if old_version != usvgnc.__version__:
-                raise ConfigError(f"{out_dir}: campaign started with usvgnc {old_version}, "
-                                  f"this is {usvgnc.__version__}; use another --out")
-            if chunk_size is not None and chunk_size != old_size and log is not None:
-                log(f"{out_dir} was started with --chunk-size {old_size}; keeping it")
-            store = cls(out_dir, campaign, digest, old_size, old_first)
-        else:
+        primary = out_dir / cls.MANIFEST
+        copy = out_dir / "chunks" / cls.MANIFEST_COPY
+        manifest, why = _read_sealed(primary)
+        backup, why_copy = _read_sealed(copy)
+        notes = []
+        if manifest is not None and backup != manifest:
+            notes.append(f"chunks/{cls.MANIFEST_COPY}: "
+                         f"{'out of date' if backup else why_copy}; rewritten")
+        elif manifest is None and backup is not None:
+            manifest = backup
+            notes.append(f"{cls.MANIFEST}: {why}; restored from chunks/{cls.MANIFEST_COPY}")
+        elif manifest is None and (why, why_copy) != ("missing", "missing"):
+            return cls._adopt(out_dir, campaign, digest, chunk_size, threads, workers,
+                              f"{cls.MANIFEST} ({why}) and its copy ({why_copy}) are "
+                              "damaged")
+        if manifest is None:
             if (out_dir / cls.RUNS).exists() or (out_dir / "chunks").exists():
                 raise ConfigError(f"{out_dir}: holds results without a campaign manifest; "
                                   "use another --out")
-            store = (cls(out_dir, campaign, digest, chunk_size) if chunk_size is not None
-                     else cls(out_dir, campaign, digest, auto_chunk_size(campaign),
-                              FIRST_CHUNK_RUNS))
-            out_dir.mkdir(parents=True, exist_ok=True)
-            _write_atomic(manifest_file, (json.dumps(store.manifest(), indent=2) + "\n")
-                          .encode())
+            store = cls._new(out_dir, campaign, digest, chunk_size, threads, workers)
+            store.write_manifest()
+            return store
+        try:
+            old_digest, old_size = manifest["campaign_hash"], int(manifest["chunk_size"])
+            old_first = int(manifest.get("first_chunk_size", old_size))
+            old_version = manifest.get("usvgnc_version")
+            if old_size < 1 or old_first < 1:
+                raise ValueError("chunk sizes must be >= 1")
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"{primary}: not a campaign manifest ({exc}); use another "
+                              "--out") from None
+        if old_digest != digest:
+            raise ConfigError(
+                f"{out_dir}: holds a different campaign (from "
+                f"{manifest.get('campaign', '?')}); use another --out or remove it")
+        if old_version != usvgnc.__version__:
+            raise ConfigError(f"{out_dir}: campaign started with usvgnc {old_version}, "
+                              f"this is {usvgnc.__version__}; use another --out")
+        if chunk_size is not None and chunk_size != old_size and log is not None:
+            log(f"{out_dir} was started with --chunk-size {old_size}; keeping it")
+        store = cls(out_dir, campaign, digest, old_size, old_first, _entries(manifest),
+                    notes)
         store.chunk_dir.mkdir(exist_ok=True)
+        if notes:  # put the intact manifest back in both places
+            store.write_manifest()
+        return store
+
+    @classmethod
+    def _new(cls, out_dir, campaign, digest, chunk_size, threads, workers) -> CampaignStore:
+        if chunk_size is not None:
+            store = cls(out_dir, campaign, digest, chunk_size)
+        else:
+            store = cls(out_dir, campaign, digest,
+                        auto_chunk_size(campaign, threads, workers), FIRST_CHUNK_RUNS)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return store
+
+    @classmethod
+    def _adopt(cls, out_dir, campaign, digest, chunk_size, threads, workers,
+               why: str) -> CampaignStore:
+        """Both manifests damaged: start over if the chunks' own metadata show that the
+        directory holds this campaign (and no other); refuse it otherwise."""
+        chunk_dir = out_dir / "chunks"
+        files = sorted(chunk_dir.glob("chunk-*.parquet")) if chunk_dir.is_dir() else []
+        hashes = {h for h in map(_chunk_campaign_hash, files) if h is not None}
+        if hashes != {digest}:
+            found = ("chunks of another campaign" if hashes
+                     else "no readable chunk names this campaign")
+            raise ConfigError(f"{out_dir}: {why}, and {found}; use another --out or "
+                              "remove it")
+        for file in files:  # untrusted, perhaps of another layout: recomputed
+            file.unlink()
+        store = cls._new(out_dir, campaign, digest, chunk_size, threads, workers)
+        store.notes.append(f"{why}: no chunk can be verified; {len(files)} chunk files "
+                           "discarded")
+        store.write_manifest()
         return store
 
     def manifest(self) -> dict:
+        """The manifest's content (without its own checksum)."""
         c = self.campaign
         return {
             "format": CAMPAIGN_FORMAT,
@@ -570,7 +875,20 @@ class CampaignStore:
             "n_chunks": self.n_chunks,
             "keys": list(c.keys),
             "usvgnc_version": usvgnc.__version__,
+            "chunks": {str(i): self.entries[i] for i in sorted(self.entries)},
         }
+
+    def write_manifest(self) -> None:
+        """Write the manifest, then its copy (each atomically, with its own checksum).
+
+        A new directory gets its ``chunks`` folder only after its manifest: a directory
+        with a ``chunks`` folder and no manifest holds results that are not ours.
+        """
+        data = _sealed(self.manifest())
+        primary, copy = self.manifest_files
+        _write_atomic(primary, data)
+        self.chunk_dir.mkdir(exist_ok=True)
+        _write_atomic(copy, data)
 
     def _metadata(self, index: int) -> dict[bytes, bytes]:
         start, stop = self.bounds(index)
@@ -578,26 +896,92 @@ class CampaignStore:
                 b"usvgnc.chunk": str(index).encode(),
                 b"usvgnc.runs": f"{start}-{stop}".encode()}
 
-    def is_done(self, index: int) -> bool:
-        """Whether chunk ``index`` has a complete file of this campaign."""
+    def _check(self, index: int) -> tuple[bytes | None, str]:
+        """The verified bytes of chunk ``index``, or None and why it cannot be trusted."""
         file = self.chunk_file(index)
-        if not file.exists():
-            return False
+        entry = self.entries.get(index)
         try:
-            meta = pq.read_metadata(file)
-            stored = meta.schema.to_arrow_schema().metadata or {}
-        except (OSError, pa.ArrowException):
-            return False
-        start, stop = self.bounds(index)
-        return meta.num_rows == stop - start and all(
-            stored.get(k) == v for k, v in self._metadata(index).items())
+            data = file.read_bytes()
+        except FileNotFoundError:
+            return None, "not computed yet" if entry is None else "file missing"
+        except OSError as exc:
+            return None, f"unreadable ({exc.strerror or exc})"
+        if entry is None:
+            return None, "no manifest entry"
+        if len(data) < entry["bytes"]:
+            return None, "truncated"
+        if len(data) != entry["bytes"] or hashlib.sha256(data).hexdigest() != entry["sha256"]:
+            return None, "checksum mismatch"
+        try:  # our own bytes: checked against the layout, not against damage
+            meta = pq.read_metadata(pa.BufferReader(data))
+            stored = meta.metadata or {}
+            start, stop = self.bounds(index)
+            ours = meta.num_rows == stop - start and all(
+                stored.get(k) == v for k, v in self._metadata(index).items())
+        except Exception:  # not a parquet file after all
+            ours = False
+        if not ours:
+            return None, "not this chunk of this campaign"
+        return data, ""
+
+    def is_done(self, index: int) -> bool:
+        """Whether chunk ``index`` is on disk, verified (manifest checksum, metadata)."""
+        return self._check(index)[0] is not None
+
+    def verify(self) -> dict[int, str]:
+        """Check every chunk; forget the entries that do not hold. Returns the chunks
+        still to compute, in order, with why (``"not computed yet"``, ``"checksum
+        mismatch"``...)."""
+        todo = {}
+        for i in range(self.n_chunks):
+            data, why = self._check(i)
+            if data is None:
+                todo[i] = why
+                self.entries.pop(i, None)
+        for i in [i for i in self.entries if i >= self.n_chunks]:
+            del self.entries[i]
+        return todo
 
     def pending(self) -> list[int]:
-        """Chunks still to compute, in order."""
-        return [i for i in range(self.n_chunks) if not self.is_done(i)]
+        """Chunks still to compute, in order (see :meth:`verify`)."""
+        return list(self.verify())
+
+    def remove_stale_temporaries(self) -> int:
+        """Remove the temporary files a killed process left (``.NAME.PID.tmp``); return
+        how many. Call it holding :meth:`lock`: no other writer is then at work."""
+        removed = 0
+        for folder in (self.out_dir, self.chunk_dir):
+            if not folder.is_dir():
+                continue
+            for file in folder.iterdir():
+                if _TMP_RE.match(file.name) and file.is_file():
+                    file.unlink(missing_ok=True)
+                    removed += 1
+        return removed
+
+    def resume_line(self, todo: Mapping[int, str], stale: int = 0) -> str:
+        """One line: chunks verified, chunks to compute and why."""
+        n = self.n_chunks
+        line = f"{self.out_dir}: {n - len(todo)} of {_plural(n, 'chunk')} verified"
+        reasons: dict[str, list[int]] = {}
+        for i, why in todo.items():
+            reasons.setdefault(why, []).append(i)
+        parts = []
+        for why, chunks in reasons.items():
+            part = f"{len(chunks)} {why}"
+            if why != "not computed yet":
+                shown = ", ".join(str(i) for i in chunks[:5])
+                part += f" (chunk{'s' if len(chunks) > 1 else ''} {shown}"
+                part += ", ...)" if len(chunks) > 5 else ")"
+            parts.append(part)
+        line += f"; {len(todo)} to compute" + (f": {', '.join(parts)}" if parts else "")
+        extra = list(self.notes)
+        if stale:
+            extra.append(f"removed {_plural(stale, 'stale temporary file')}")
+        return line + "".join(f"; {note}" for note in extra)
 
     def write_chunk(self, index: int, metrics: Mapping[str, Any]) -> FsPath:
-        """Write the results of chunk ``index`` (atomically: temp file + rename).
+        """Write the results of chunk ``index``, then the manifest entry with its SHA-256.
 
         ``metrics``: one column per metric (a sequence with a value per run, NaN or None
         where missing, which is stored as null).
@@ -612,17 +996,25 @@ class CampaignStore:
                 raise CampaignRunError(f"metric {name!r} clashes with a run column")
             cols[name] = _metric_column(values)
         table = pa.table(cols).replace_schema_metadata(self._metadata(index))
+        data = _parquet_bytes(table)
         file = self.chunk_file(index)
-        _write_atomic(file, _parquet_bytes(table))
+        with _writing(self.out_dir):
+            self.entries.pop(index, None)
+            _write_atomic(file, data)
+            self.entries[index] = {"sha256": hashlib.sha256(data).hexdigest(),
+                                   "bytes": len(data)}
+            self.write_manifest()
         return file
 
     def assemble(self) -> pa.Table:
-        """All chunk files as one table sorted by ``run_id`` (checked: each run once)."""
+        """All chunks as one table sorted by ``run_id`` (each verified against its checksum
+        as it is read; each run once)."""
         tables = []
         for i in range(self.n_chunks):
-            if not self.is_done(i):
-                raise CampaignRunError(f"{self.chunk_file(i)}: missing; rerun to resume")
-            tables.append(pq.read_table(self.chunk_file(i)).replace_schema_metadata(None))
+            data, why = self._check(i)
+            if data is None:
+                raise CampaignRunError(f"{self.chunk_file(i)}: {why}; rerun to resume")
+            tables.append(pq.read_table(pa.BufferReader(data)).replace_schema_metadata(None))
         try:
             table = pa.concat_tables(tables, promote_options="permissive")
         except pa.ArrowException as exc:
@@ -635,33 +1027,41 @@ class CampaignStore:
         return table.replace_schema_metadata({b"usvgnc.campaign_hash": self.digest.encode()})
 
     def discard(self) -> None:
-        """Remove the manifest and folders of a directory that holds no chunk yet."""
-        if any(self.chunk_dir.glob("chunk-*.parquet")):
-            return
-        for name in (self.MANIFEST, ".lock"):
-            (self.out_dir / name).unlink(missing_ok=True)
-        for folder in (self.chunk_dir, self.out_dir):
-            with contextlib.suppress(OSError):
+        """Remove the manifests and folders of a directory that holds no chunk yet (best
+        effort: called after an error, which is what gets reported)."""
+        with contextlib.suppress(OSError):
+            if any(self.chunk_dir.glob("chunk-*.parquet")):
+                return
+            for file in (*self.manifest_files, self.out_dir / ".lock"):
+                file.unlink(missing_ok=True)
+            self.remove_stale_temporaries()
+            for folder in (self.chunk_dir, self.out_dir):
                 folder.rmdir()
 
-    @contextlib.contextmanager
-    def lock(self) -> Iterator[None]:
+    def lock(self) -> contextlib.AbstractContextManager[None]:
         """Hold an exclusive lock on the directory (one driver per campaign directory)."""
+        return _dir_lock(self.out_dir)
+
+
+@contextlib.contextmanager
+def _dir_lock(out_dir: FsPath) -> Iterator[None]:
+    """An exclusive lock on ``out_dir/.lock`` (POSIX; no lock elsewhere)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    with _writing(out_dir):
+        fh = open(out_dir / ".lock", "w")
+    with fh:
         try:
-            import fcntl
-        except ImportError:  # not POSIX: no lock
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise ConfigError(f"{out_dir}: in use by another campaign process") from None
+        try:
             yield
-            return
-        with open(self.out_dir / ".lock", "w") as fh:
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                raise ConfigError(f"{self.out_dir}: in use by another campaign process"
-                                  ) from None
-            try:
-                yield
-            finally:
-                fcntl.flock(fh, fcntl.LOCK_UN)
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 # ------------------------------------------------------------------------ running
@@ -683,7 +1083,7 @@ class CampaignResult:
     n_chunks: int
     chunk_size: int
     computed: tuple[int, ...]
-    """Indices of the chunks computed by this call (the others were on disk)."""
+    """Indices of the chunks computed by this call (the others were on disk, verified)."""
 
 
 def run_campaign(
@@ -703,7 +1103,8 @@ def run_campaign(
     campaign : Campaign
         From :func:`load_campaign`.
     out_dir : path
-        Output directory; an existing one must hold the same campaign (resume).
+        Output directory; an existing one must hold the same campaign (resume: every
+        chunk on disk is verified against the manifest's checksum, the others computed).
     engine : {"local", "dask", "ray"}
         Where chunks run (see :mod:`usvgnc.experiments.engines`).
     address : str, optional
@@ -711,26 +1112,52 @@ def run_campaign(
     workers : int, optional
         Worker processes of a local dask/ray cluster (default: the usable cores).
     chunk_size : int, optional
-        Runs per chunk (default: :func:`auto_chunk_size`, after a first chunk of
-        :data:`FIRST_CHUNK_RUNS`); fixed when the directory is created.
+        Runs per chunk (default: :func:`auto_chunk_size` for the engine's parallelism,
+        after a first chunk of :data:`FIRST_CHUNK_RUNS`); fixed when the directory is
+        created.
     progress : callable, optional
         ``progress(done_runs, total_runs)``: at start (``done_runs`` counts the runs
         already on disk) and after each chunk.
     log : callable, optional
-        Receives one-line notes.
+        Receives one-line notes (on resume: chunks verified, chunks to compute and why).
+
+    Raises
+    ------
+    ConfigError
+        Bad options, a directory of another campaign or in use: one line.
+    OutputError
+        A directory that cannot be written (read-only, full): one line naming it.
+    CampaignRunError
+        A started campaign could not finish; finished chunks are kept.
     """
     if chunk_size is not None and chunk_size < 1:
         raise ConfigError(f"--chunk-size: must be >= 1 (got {chunk_size})")
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers: must be >= 1 (got {workers})")
     out_dir = FsPath(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"{out_dir}: --out is not a directory")
     eng = make_engine(engine, address, workers)  # fails early when an extra is missing
-    fresh = not (out_dir / CampaignStore.MANIFEST).exists()
-    store = CampaignStore.open(out_dir, campaign, chunk_size, log)
+    created = not out_dir.exists()
+    with _writing(out_dir):
+        out_dir.mkdir(parents=True, exist_ok=True)
+    store = None
+    fresh = False
     computed: list[int] = []
     try:
-        with store.lock():
-            pending = store.pending()
+        with _dir_lock(out_dir):
+            fresh = not any(f.exists() for f in (out_dir / CampaignStore.MANIFEST,
+                                                 out_dir / "chunks" /
+                                                 CampaignStore.MANIFEST_COPY))
+            store = CampaignStore.open(out_dir, campaign, chunk_size, log,
+                                       threads=eng.threads_per_chunk,
+                                       workers=eng.parallel_chunks)
+            with _writing(out_dir):
+                stale = store.remove_stale_temporaries()
+            todo = store.verify()
+            if not fresh and log is not None:
+                log(store.resume_line(todo, stale))
+            pending = list(todo)
             n_runs = campaign.n_runs
             done = n_runs - sum(_span(store.bounds(i)) for i in pending)
             if progress is not None:
@@ -749,11 +1176,17 @@ def run_campaign(
                             progress(done, n_runs)
             table = store.assemble()
             runs_file = out_dir / store.RUNS
-            _write_atomic(runs_file, _parquet_bytes(table))
-            summary_file, plots = write_summary(out_dir, campaign, table, store.digest)
-    except (ConfigError, CampaignRunError):
+            with _writing(out_dir):
+                _write_atomic(runs_file, _parquet_bytes(table))
+                summary_file, plots = write_summary(out_dir, campaign, table, store.digest)
+    except (ConfigError, OutputError, CampaignRunError):
         if fresh and not computed:  # e.g. no scheduler at --address: leave nothing behind
-            store.discard()
+            if store is not None:
+                store.discard()
+            if created:
+                with contextlib.suppress(OSError):
+                    (out_dir / ".lock").unlink(missing_ok=True)
+                    out_dir.rmdir()
         raise
     return CampaignResult(out_dir, runs_file, summary_file, tuple(plots), campaign.n_runs,
                           store.n_chunks, store.chunk_size, tuple(computed))

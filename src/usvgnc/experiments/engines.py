@@ -31,6 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any, Protocol
 
+import numba
+
 from usvgnc.errors import ConfigError, USVError
 from usvgnc.experiments import batch
 from usvgnc.metrics.basic import CONVERGED_Y1_M, metrics_table
@@ -172,9 +174,16 @@ def default_workers() -> int:
 
 
 class Engine(Protocol):
-    """Computes chunks; a context manager that owns its cluster connection."""
+    """Computes chunks; a context manager that owns its cluster connection.
+
+    ``threads_per_chunk``: runs of one chunk computed at once; ``parallel_chunks``: chunks
+    computed at once. The campaign sizes its chunks from them
+    (:func:`usvgnc.experiments.campaign.auto_chunk_size`).
+    """
 
     name: str
+    threads_per_chunk: int
+    parallel_chunks: int
 
     def __enter__(self) -> Engine: ...
 
@@ -191,6 +200,12 @@ class LocalEngine:
     metrics are assembled in Python."""
 
     name = "local"
+    parallel_chunks = 1
+
+    @property
+    def threads_per_chunk(self) -> int:
+        """The batch's threads (numba's thread count: the usable cores by default)."""
+        return int(numba.config.NUMBA_NUM_THREADS)
 
     def __enter__(self) -> LocalEngine:
         return self
@@ -233,6 +248,8 @@ class DaskEngine:
     """
 
     name = "dask"
+    threads_per_chunk = 1
+    """Single-threaded workers (a remote cluster's are taken to be so too)."""
 
     def __init__(self, address: str | None = None, workers: int | None = None) -> None:
         self._distributed = _import_extra("distributed", "dask", "cluster")
@@ -240,6 +257,12 @@ class DaskEngine:
         self.workers = workers or default_workers()
         self.cluster = None
         self.client = None
+
+    @property
+    def parallel_chunks(self) -> int:
+        """The local cluster's workers; with ``address``, ``workers`` (default: the usable
+        cores here), as the cluster is not reached before the chunks are sized."""
+        return self.workers
 
     def __enter__(self) -> DaskEngine:
         d = self._distributed
@@ -351,12 +374,18 @@ class RayEngine:
 
     name = "ray"
     MAX_RETRIES = 3
+    threads_per_chunk = 1
 
     def __init__(self, address: str | None = None, workers: int | None = None) -> None:
         self._ray = _import_extra("ray", "ray", "ray")
         self.address = address
         self.workers = workers or default_workers()
         self._started = False
+
+    @property
+    def parallel_chunks(self) -> int:
+        """``workers`` (default: the usable cores here)."""
+        return self.workers
 
     def __enter__(self) -> RayEngine:
         ray = self._ray

@@ -16,10 +16,13 @@
   ``sharp_path.csv``, ``generic_path_runs.csv`` (extra detail);
 - ``figures/fig07_approach_uturn.png`` ... ``fig12_time_series_adaptation.png``.
 
-:func:`reproduce` runs, renders and writes: everything is computed in memory first and
-each file is then written under a temporary name and renamed, so a failure never leaves
-half a result. The paper's Tables I-III are read from the package data
-(``usvgnc/data/reference``), never from the source tree.
+:func:`reproduce` runs, renders and writes: everything is computed in memory first, then
+written all or nothing (:func:`usvgnc.experiments.single.publish_dir`: staged, then
+renamed into place, with the marker ``.usvgnc`` listing the files), so a failure (no
+space, no permission, Ctrl-C) never leaves half a result, and a rerun into the same
+directory removes the files of the earlier one that it does not write again. The paper's
+Tables I-III are read from the package data (``usvgnc/data/reference``), never from the
+source tree.
 
 Table conventions (the paper's; Sec. 5):
 
@@ -51,7 +54,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from usvgnc.experiments.single import write_files
+from usvgnc.experiments.single import publish_dir
 from usvgnc.experiments.templates import fill, read_template
 from usvgnc.experiments.trials import (
     LINE_POINTS,
@@ -736,11 +739,18 @@ def reproduce(out_dir: str | os.PathLike, *, quick: bool = False,
               navigation: str = "ideal", seed: int = 1,
               overrides: Mapping[str, object] | None = None,
               progress: Progress | None = None) -> Reproduction:
-    """Run the campaign, render every file, then write them all into ``out_dir``."""
+    """Run the campaign, render every file, then write them all into ``out_dir``, all or
+    nothing (:func:`~usvgnc.experiments.single.publish_dir`).
+
+    Raises
+    ------
+    OutputError
+        ``out_dir`` cannot be written (one line); nothing was changed there.
+    """
     rep = run_reproduction(quick=quick, navigation=navigation, seed=seed,
                            overrides=overrides, progress=progress)
     files = render_files(rep, progress)
-    write_files(FsPath(out_dir), files)
+    publish_dir(FsPath(out_dir), files, command="reproduce")
     if progress is not None:
         progress("done", len(_STAGES), len(_STAGES))
     return rep

@@ -34,9 +34,10 @@ perfect heading tracking, ``y1' = -U (beta_hat - beta_c) - (U / Delta) y1``,
 import math
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.frenet import U_COURSE_MIN, frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
@@ -119,14 +120,20 @@ class AlosSection(BaseModel):
     ``crab_max_deg = 45`` covers currents up to 0.7 of the speed through the water.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    lookahead_m: float = Field(10.0, gt=0, le=1000, description="m, lookahead distance Delta")
-    gamma: float = Field(0.001, gt=0, le=1, description="1/(m s), adaptation gain")
-    k_psi: float = Field(0.4, gt=0, le=10, description="1/s, heading-to-yaw-rate gain")
-    k_s: float = Field(1.0, gt=0, le=100, description="1/s, closest-point tracking gain")
-    crab_max_deg: float = Field(45.0, gt=0, lt=90,
-                                description="projection bound of the crab-angle estimate")
+    lookahead_m: float = Field(10.0, gt=0, le=1000,
+                               description="m, lookahead distance Delta, up to 1000")
+    gamma: float = Field(0.001, ge=1e-6, le=1,
+                         description="1/(m s), adaptation gain, 1e-6 to 1")
+    k_psi: float = Field(0.4, ge=0.01, le=10,
+                         description="1/s, heading-to-yaw-rate gain, 0.01 to 10")
+    k_s: float = Field(1.0, ge=0.01, le=100,
+                       description="1/s, closest-point tracking gain, 0.01 to 100 (k_s / "
+                                   "guidance.rate_hz <= 1)")
+    crab_max_deg: float = Field(45.0, ge=1, le=80,
+                                description="projection bound of the crab-angle estimate "
+                                            "(deg), 1 to 80")
 
     def to_params(self) -> AlosParams:
         """The SI parameter record."""

@@ -36,9 +36,10 @@ Linearised with perfect heading tracking, ``y1' = -(U / Delta)(y1 + sigma y_int)
 import math
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.guidance.frenet import U_COURSE_MIN, frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
 from usvgnc.guidance.law import LawSpec, register_law
@@ -122,14 +123,20 @@ class IlosSection(BaseModel):
     ``crab_max_deg = 45`` covers currents up to 0.7 of the speed through the water.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    lookahead_m: float = Field(10.0, gt=0, le=1000, description="m, lookahead distance Delta")
-    sigma_m_s: float = Field(0.1, gt=0, le=10, description="m/s, integral gain sigma")
-    k_psi: float = Field(0.4, gt=0, le=10, description="1/s, heading-to-yaw-rate gain")
-    k_s: float = Field(1.0, gt=0, le=100, description="1/s, closest-point tracking gain")
-    crab_max_deg: float = Field(45.0, gt=0, lt=90,
-                                description="anti-windup: largest crab angle the integral commands")
+    lookahead_m: float = Field(10.0, gt=0, le=1000,
+                               description="m, lookahead distance Delta, up to 1000")
+    sigma_m_s: float = Field(0.1, ge=1e-4, le=10,
+                             description="m/s, integral gain sigma, 1e-4 to 10")
+    k_psi: float = Field(0.4, ge=0.01, le=10,
+                         description="1/s, heading-to-yaw-rate gain, 0.01 to 10")
+    k_s: float = Field(1.0, ge=0.01, le=100,
+                       description="1/s, closest-point tracking gain, 0.01 to 100 (k_s / "
+                                   "guidance.rate_hz <= 1)")
+    crab_max_deg: float = Field(45.0, ge=1, le=80,
+                                description="anti-windup: largest crab angle the integral "
+                                            "commands (deg), 1 to 80")
 
     def to_params(self) -> IlosParams:
         """The SI parameter record."""

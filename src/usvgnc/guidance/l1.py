@@ -50,9 +50,10 @@ for 0.79 rad/s, which Charlie's yaw loop cannot follow.
 import math
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.frenet import (
     U_COURSE_MIN,
@@ -144,7 +145,7 @@ def l1_initial_state(params):
 class L1Section(BaseModel):
     """Scenario keys of ``[guidance.l1]`` (defaults: module docstring)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
     period_s: float = Field(17.0, ge=1, le=60, description="s, natural period of the "
                                                            "cross-track response "
@@ -152,8 +153,9 @@ class L1Section(BaseModel):
     damping: float = Field(0.75, ge=0.6, le=1.0, description="damping ratio, K_L1 = 4 "
                                                              "damping^2 (NAVL1_DAMPING, "
                                                              "range 0.6-1.0)")
-    k_s: float = Field(1.0, ge=0, description="1/s, rate at which the path point tracks the "
-                                              "projection")
+    k_s: float = Field(1.0, ge=0, le=100, description="1/s, rate at which the path point "
+                                                      "tracks the projection, 0 to 100 "
+                                                      "(k_s / guidance.rate_hz <= 1)")
 
     def to_params(self) -> L1Params:
         """The SI parameter record."""

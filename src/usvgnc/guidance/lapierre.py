@@ -27,9 +27,10 @@ under perfect yaw-rate tracking.
 import math
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.frenet import U_COURSE_MIN, frenet_errors
 from usvgnc.guidance.law import LawSpec, NoState, register_law
@@ -126,17 +127,22 @@ class ApproachAngleKeys(BaseModel):
     """The keys of eqs. 7-8 with the paper's values, shared by every law built on the
     approach angle (this one and :mod:`usvgnc.guidance.samson`)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    k1: float = Field(0.2, ge=0, description="1/s, convergence of beta to phi (eq. 8)")
-    k_phi: float = Field(0.3, gt=0, description="1/m, approach-angle shape (eq. 7)")
-    psi_a_deg: float = Field(60.0, gt=0, le=90, description="approach angle (eq. 7)")
+    k1: float = Field(0.2, ge=0, le=10,
+                      description="1/s, convergence of beta to phi (eq. 8), 0 to 10")
+    k_phi: float = Field(0.3, ge=1e-3, le=10,
+                         description="1/m, approach-angle shape (eq. 7), 0.001 to 10")
+    psi_a_deg: float = Field(60.0, ge=1, le=90,
+                             description="approach angle (eq. 7) (deg), 1 to 90")
 
 
 class LapierreSection(ApproachAngleKeys):
     """Scenario keys of the paper's law; they live in ``[guidance]`` itself."""
 
-    k2: float = Field(1.0, gt=0, description="1/s, virtual-target gain (eq. 9)")
+    k2: float = Field(1.0, ge=0.01, le=100,
+                      description="1/s, virtual-target gain (eq. 9), 0.01 to 100 (k2 / "
+                                  "rate_hz <= 1)")
     use_current: bool = Field(False, description="eta from the current in eq. 8 (else 1)")
 
     def to_params(self) -> LapierreGains:

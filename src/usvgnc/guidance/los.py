@@ -37,9 +37,10 @@ what ILOS and ALOS remove. Linearised about the path with a first-order angle lo
 import math
 from typing import Literal, NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.guidance.frenet import frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
 from usvgnc.guidance.law import LawSpec, NoState, register_law
@@ -104,13 +105,17 @@ class LosSection(BaseModel):
     the paper's virtual-target gain k2 (eq. 9).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
     form: Literal["course", "heading"] = Field(
         "course", description="steer the course over ground or the heading")
-    lookahead_m: float = Field(10.0, gt=0, le=1000, description="m, lookahead distance Delta")
-    k_psi: float = Field(0.4, gt=0, le=10, description="1/s, angle-to-yaw-rate gain")
-    k_s: float = Field(1.0, gt=0, le=100, description="1/s, closest-point tracking gain")
+    lookahead_m: float = Field(10.0, gt=0, le=1000,
+                               description="m, lookahead distance Delta, up to 1000")
+    k_psi: float = Field(0.4, ge=0.01, le=10,
+                         description="1/s, angle-to-yaw-rate gain, 0.01 to 10")
+    k_s: float = Field(1.0, ge=0.01, le=100,
+                       description="1/s, closest-point tracking gain, 0.01 to 100 (k_s / "
+                                   "guidance.rate_hz <= 1)")
 
     def to_params(self) -> LosParams:
         """The SI parameter record."""

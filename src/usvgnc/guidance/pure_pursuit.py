@@ -29,9 +29,10 @@ O(1) per step like finding P.
 import math
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.frenet import ahead, course_over_ground, frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
@@ -103,14 +104,17 @@ def pure_pursuit_initial_state(params):
 class PurePursuitSection(BaseModel):
     """Scenario keys of ``[guidance.pure_pursuit]`` (defaults: module docstring)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    lookahead_m: float = Field(10.0, gt=0, description="m, along-path distance from the "
-                                                       "tracked closest point to the carrot")
-    k_psi: float = Field(0.2, gt=0, description="1/s, course-loop gain (k_psi L = 2 U gives "
-                                                "Coulter's pure-pursuit curvature)")
-    k_s: float = Field(1.0, ge=0, description="1/s, rate at which the path point tracks the "
-                                              "projection")
+    lookahead_m: float = Field(10.0, gt=0, le=1000,
+                               description="m, along-path distance from the tracked "
+                                           "closest point to the carrot, up to 1000")
+    k_psi: float = Field(0.2, ge=0.01, le=10,
+                         description="1/s, course-loop gain, 0.01 to 10 (k_psi L = 2 U "
+                                     "gives Coulter's pure-pursuit curvature)")
+    k_s: float = Field(1.0, ge=0, le=100, description="1/s, rate at which the path point "
+                                                      "tracks the projection, 0 to 100 "
+                                                      "(k_s / guidance.rate_hz <= 1)")
 
     def to_params(self) -> PurePursuitParams:
         """The SI parameter record."""

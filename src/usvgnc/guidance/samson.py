@@ -105,12 +105,14 @@ def samson_initial_state(params):
 class SamsonSection(ApproachAngleKeys):
     """Scenario keys of ``[guidance.samson]``; eqs. 7-8 keys and defaults are the paper's."""
 
-    k_s: float = Field(1.0, ge=0, description="1/s, closes the projection error s1 "
-                                              "(the paper's k2)")
+    k_s: float = Field(1.0, ge=0, le=100, description="1/s, closes the projection error s1 "
+                                                      "(the paper's k2), 0 to 100 (k_s / "
+                                                      "guidance.rate_hz <= 1)")
     denominator_floor: float = Field(
-        0.05, gt=0, le=1,
-        description="floor of |1 - c_c y1| (dimensionless): saturates the singularity at "
-                    "the centre of curvature, |s'| <= |U cos(beta) + k_s s1| / floor")
+        0.05, ge=0.01, le=1,
+        description="floor of |1 - c_c y1| (dimensionless, 0.01 to 1): saturates the "
+                    "singularity at the centre of curvature, |s'| <= |U cos(beta) + k_s s1| "
+                    "/ floor")
 
     def to_params(self) -> SamsonParams:
         """The SI parameter record."""

@@ -37,9 +37,10 @@ ask for turn rates above 1 rad/s for a 40 deg course error, beyond a 1 m/s USV.
 import math
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from usvgnc._jit import kernel
+from usvgnc._validation import STRICT
 from usvgnc.guidance.frenet import course_over_ground, frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
 from usvgnc.guidance.law import LawSpec, NoState, register_law
@@ -96,14 +97,16 @@ def vector_field_initial_state(params):
 class VectorFieldSection(BaseModel):
     """Scenario keys of ``[guidance.vector_field]`` (defaults: module docstring)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    chi_inf_deg: float = Field(60.0, gt=0, lt=90, description="approach angle far from "
-                                                              "the path")
-    k_path: float = Field(0.05, gt=0, description="1/m, steepness of the field's transition")
-    k_psi: float = Field(0.2, gt=0, description="1/s, course-loop gain")
-    k_s: float = Field(1.0, ge=0, description="1/s, rate at which the path point tracks the "
-                                              "projection")
+    chi_inf_deg: float = Field(60.0, ge=1, le=89, description="approach angle far from "
+                                                              "the path (deg), 1 to 89")
+    k_path: float = Field(0.05, ge=1e-4, le=10,
+                          description="1/m, steepness of the field's transition, 1e-4 to 10")
+    k_psi: float = Field(0.2, ge=0.01, le=10, description="1/s, course-loop gain, 0.01 to 10")
+    k_s: float = Field(1.0, ge=0, le=100, description="1/s, rate at which the path point "
+                                                      "tracks the projection, 0 to 100 "
+                                                      "(k_s / guidance.rate_hz <= 1)")
 
     def to_params(self) -> VectorFieldParams:
         """The SI parameter record."""

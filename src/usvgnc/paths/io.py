@@ -41,6 +41,12 @@ waypoints taken from the file (0 = the first waypoint).
 
 Every error is a :class:`~usvgnc.errors.PathError` with a one-line message that starts with
 the file name, e.g. ``"mission.plan: no NAV_WAYPOINT items"``.
+
+Limits (:mod:`usvgnc._validation`): a regular file (a FIFO, a device or a directory is
+refused, nothing blocks) of at most 50 MiB; JSON nested at most 32 deep; at most 1,000,000
+points; local points within 100 km of the origin (geodetic points are mapped, then held to
+the same bound); waypoint lists at most 200 km long (they are resampled every 0.5 m); CSV
+fields at most 131,072 characters; GPX without entity declarations.
 """
 
 from __future__ import annotations
@@ -55,6 +61,18 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
+from usvgnc._validation import (
+    ECHO_CHARS,
+    MAX_COORD_M,
+    MAX_NESTING,
+    MAX_PATH_LENGTH_M,
+    MAX_POINTS,
+    UnreadableFileError,
+    clean,
+    echo,
+    nesting_depth,
+    read_text_file,
+)
 from usvgnc.errors import PathError
 from usvgnc.geo.geodesy import geodetic_to_ned
 from usvgnc.paths.builders import polyline
@@ -102,39 +120,62 @@ def load_path_file(file_path: str | os.PathLike, origin=None, *, turn_radius_m: 
         path that cannot be built; the message starts with the file name.
     """
     fp = FilePath(file_path)
-    name = fp.name
+    name = clean(fp.name, 300)
     suffix = fp.suffix.lower()
     if as_waypoints is not None and not isinstance(as_waypoints, bool):
         raise PathError(f"{name}: as_waypoints must be True, False or None, "
-                        f"got {as_waypoints!r}")
+                        f"got {echo(as_waypoints)}")
     readers = {".csv": _read_csv, ".geojson": _read_geojson, ".json": _read_geojson,
                ".gpx": _read_gpx, ".plan": _read_plan, ".waypoints": _read_wpl,
                ".txt": _read_wpl}
     if suffix not in readers:
-        raise PathError(f"{name}: unknown path file type {suffix!r} "
+        raise PathError(f"{name}: unknown path file type {echo(suffix)} "
                         f"(expected one of {', '.join(PATH_FILE_SUFFIXES)})")
     try:
-        text = fp.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise PathError(f"{name}: not a UTF-8 text file") from None
-    except OSError as exc:
-        raise PathError(f"{name}: cannot read file ({exc.strerror or exc})") from None
+        text = read_text_file(fp, encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise PathError(f"{name}: cannot read file (No such file or directory)") from None
+    except UnreadableFileError as exc:
+        if str(exc).startswith("not a UTF-8"):
+            raise PathError(f"{name}: not a UTF-8 text file") from None
+        raise PathError(f"{name}: {exc}") from None
     try:
         kind, points = readers[suffix](text)
         if len(points) < 2:
             raise _FileError(f"needs at least 2 points, found {len(points)}")
+        if len(points) > MAX_POINTS:
+            raise _FileError(f"{len(points):,} points, more than the {MAX_POINTS:,} a path "
+                             "may have")
         geodetic = None
         if kind != "local":
             points, geodetic = _to_ned(points, origin)
+        _within_bounds(points, "local" if kind == "local" else "mapped")
         waypoints = kind == "waypoints" if as_waypoints is None else as_waypoints
+        if waypoints:
+            length = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
+            if length > MAX_PATH_LENGTH_M:
+                raise _FileError(f"the waypoints span {length / 1000:,.1f} km, more than the "
+                                 f"{MAX_PATH_LENGTH_M / 1000:,.0f} km a waypoint path may "
+                                 "have (it is sampled every 0.5 m)")
         path = polyline(points, turn_radius_m, step_m) if waypoints else \
             Path.from_points(points)
         path.geodetic_origin = geodetic
         return path
     except _FileError as exc:
-        raise PathError(f"{name}: {exc}") from None
+        raise PathError(clean(f"{name}: {exc}")) from None
     except PathError as exc:
-        raise PathError(f"{name}: {str(exc).removeprefix('path: ')}") from None
+        raise PathError(clean(f"{name}: {str(exc).removeprefix('path: ')}")) from None
+
+
+def _within_bounds(points: np.ndarray, kind: str) -> None:
+    """Refuse a point farther than :data:`MAX_COORD_M` from the origin along x or y."""
+    far = np.max(np.abs(points), axis=1) > MAX_COORD_M
+    if np.any(far):
+        i = int(np.flatnonzero(far)[0])
+        x, y = points[i]
+        where = "" if kind == "local" else " once mapped about the origin"
+        raise _FileError(f"point {i} lies at x = {x:.6g} m, y = {y:.6g} m{where}: paths must "
+                         f"stay within {MAX_COORD_M / 1000:g} km of the origin")
 
 
 # ---------------------------------------------------------------------------- geodesy
@@ -146,10 +187,11 @@ def _to_ned(latlon: np.ndarray, origin) -> tuple[np.ndarray, tuple[float, float]
     else:
         try:
             lat0, lon0 = (float(v) for v in origin)
-        except (TypeError, ValueError):
-            raise _FileError(f"origin must be [lat, lon] in degrees, got {origin!r}") from None
+        except (TypeError, ValueError, OverflowError):
+            raise _FileError(f"origin must be [lat, lon] in degrees, got {echo(origin)}") \
+                from None
         if not (math.isfinite(lat0) and math.isfinite(lon0)):
-            raise _FileError(f"origin must be finite, got {origin!r}")
+            raise _FileError(f"origin must be finite, got {echo(origin)}")
     bad = (np.abs(latlon[:, 0]) > 90.0) | (np.abs(latlon[:, 1]) > 180.0)
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
@@ -164,9 +206,12 @@ def _to_ned(latlon: np.ndarray, origin) -> tuple[np.ndarray, tuple[float, float]
 
 def _finite_pair(a, b, where: str) -> tuple[float, float]:
     try:
+        if isinstance(a, bool) or isinstance(b, bool):
+            raise TypeError("a boolean is not a coordinate")
         pa, pb = float(a), float(b)
-    except (TypeError, ValueError):
-        raise _FileError(f"{where}: could not read a number in {a!r}, {b!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise _FileError(f"{where}: could not read a number in {echo(a)}, {echo(b)}") \
+            from None
     if not (math.isfinite(pa) and math.isfinite(pb)):
         raise _FileError(f"{where}: NaN or infinite coordinate")
     return pa, pb
@@ -178,7 +223,11 @@ def _array(pairs: list[tuple[float, float]]) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- readers
 def _read_csv(text: str) -> tuple[str, np.ndarray]:
-    rows = [r for r in csv.reader(io.StringIO(text)) if any(cell.strip() for cell in r)]
+    reader = csv.reader(io.StringIO(text))
+    try:
+        rows = [r for r in reader if any(cell.strip() for cell in r)]
+    except csv.Error as exc:
+        raise _FileError(f"line {reader.line_num}: {_csv_problem(exc)}") from None
     if not rows:
         raise _FileError("empty file")
     header = [cell.strip().lower() for cell in rows[0]]
@@ -189,7 +238,8 @@ def _read_csv(text: str) -> tuple[str, np.ndarray]:
             columns = header.index(a), header.index(b), kind
             break
     if columns is None:
-        raise _FileError(f"header must name columns x,y or lat,lon, got {','.join(header)}")
+        raise _FileError("header must name columns x,y or lat,lon, got "
+                         f"{clean(','.join(header), ECHO_CHARS)}")
     ia, ib, kind = columns
     pairs = []
     for line_no, row in enumerate(rows[1:], start=2):
@@ -199,11 +249,25 @@ def _read_csv(text: str) -> tuple[str, np.ndarray]:
     return kind, _array(pairs)
 
 
+def _csv_problem(exc: csv.Error) -> str:
+    msg = str(exc)
+    if "field larger than field limit" in msg:
+        return f"a field longer than {csv.field_size_limit():,} characters"
+    return msg
+
+
 def _load_json(text: str):
     try:
-        return json.loads(text)
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise _FileError(f"invalid JSON (line {exc.lineno}: {exc.msg})") from None
+    except RecursionError:
+        raise _FileError(f"invalid JSON: nested deeper than {MAX_NESTING} levels") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise _FileError(f"invalid JSON ({exc})") from None
+    if nesting_depth(doc) is not None:
+        raise _FileError(f"invalid JSON: nested deeper than {MAX_NESTING} levels")
+    return doc
 
 
 def _read_geojson(text: str) -> tuple[str, np.ndarray]:
@@ -226,7 +290,7 @@ def _read_geojson(text: str) -> tuple[str, np.ndarray]:
     pairs = []
     for i, c in enumerate(coords):
         if not isinstance(c, list) or len(c) < 2:
-            raise _FileError(f"coordinate {i}: expected [lon, lat], got {c!r}")
+            raise _FileError(f"coordinate {i}: expected [lon, lat], got {echo(c)}")
         lon, lat = _finite_pair(c[0], c[1], f"coordinate {i}")
         pairs.append((lat, lon))
     return "geodetic", _array(pairs)
@@ -237,10 +301,14 @@ def _local(tag: str) -> str:
 
 
 def _read_gpx(text: str) -> tuple[str, np.ndarray]:
+    if "<!ENTITY" in text:
+        raise _FileError("entity declarations (<!ENTITY ...>) are not read in GPX files")
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
         raise _FileError(f"invalid XML ({exc})") from None
+    except RecursionError:
+        raise _FileError("invalid XML: nested too deeply") from None
     if _local(root.tag) != "gpx":
         raise _FileError(f"not a GPX file (root element <{_local(root.tag)}>)")
     track = [el for el in root.iter() if _local(el.tag) == "trkpt"]

@@ -4,32 +4,99 @@ Every key has a documented default except ``[path]``; unknown keys are errors. D
 appear only here, in keys suffixed ``_deg`` (or ``_deg_s`` for rates); everything is
 converted to SI radians when the run is built. Validation errors become one
 :class:`~usvgnc.errors.ConfigError` line naming the file, the dotted key and the problem.
+
+Validation is a contract: every number is finite and inside the physical range its
+field's description states (for a 2-5 m USV); types are strict (``dt = "0.1"`` or
+``adaptation = "false"`` are errors; an integer is a valid float); and the keys must agree
+with each other (:func:`parse_scenario`): the vehicle's parameters make a boat, the current
+is slower than the commanded surge, the integration step resolves the vehicle's fastest
+mode and the controllers' bandwidths, the path point's gain suits the guidance period,
+``end = "loop"`` without a limit needs a closed path, and the record fits in memory.
 """
 
 from __future__ import annotations
 
+import inspect
+import itertools
 import math
 import tomllib
 from pathlib import Path as FsPath
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
+from pydantic import (
+    BaseModel,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
 
-from usvgnc._validation import first_error, one_line
+from usvgnc._validation import (
+    LAX,
+    MAX_COORD_M,
+    MAX_NESTING,
+    MAX_PATH_LENGTH_M,
+    MAX_POINTS,
+    MAX_RECORD_ROWS,
+    STRICT,
+    UnreadableFileError,
+    clean,
+    first_error,
+    nesting_depth,
+    one_line,
+    read_text_file,
+)
+from usvgnc.control import CONTROLLERS
 from usvgnc.errors import ConfigError, PathError
 from usvgnc.guidance import LAWS, LapierreSection
+from usvgnc.navigation.ekf import ekf_params_from_vehicle
 from usvgnc.paths import builders
 from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
+from usvgnc.sim.kernel import COLUMNS
 from usvgnc.vehicles import PLANTS
+from usvgnc.vehicles.plant import surge_acceleration_du, yaw_acceleration_dr
 
-__all__ = ["Scenario", "build_path", "load_scenario", "parse_scenario", "read_toml"]
+__all__ = ["Scenario", "build_path", "check_scenario", "load_scenario", "parse_scenario",
+           "read_toml"]
 
-Point = tuple[float, float]
+RK4_STABLE_STEP = 2.5
+"""Largest ``lambda dt`` allowed for the vehicle's fastest mode: classical RK4 is stable on
+the negative real axis up to 2.785."""
+
+LOOP_STEP = 1.5
+"""Largest ``omega dt`` of a dynamic controller's loop (its natural frequency times the
+step): beyond it the discrete PI loop no longer has the poles it was designed for."""
+
+FILTER_STEP = 1.5
+"""Largest ``lambda h`` of the EKF's covariance step (second-order ``Phi``, stable up to 2)."""
+
+TRACKING_STEP = 1.0
+"""Largest ``k T`` of a path point's tracking gain (``k2``, ``k_s``) times the guidance
+period: the update ``e <- (1 - k T) e`` of its along-path error must not overshoot."""
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
+
+
+def _refuse(message: str) -> PydanticCustomError:
+    """A validator's error whose message is the problem itself (no "Value error, ")."""
+    return PydanticCustomError("usvgnc_refused", message)
+
+
+Metres = Annotated[float, Field(ge=-MAX_COORD_M, le=MAX_COORD_M)]
+"""A local NED coordinate (m), within +-100 km of the origin."""
+Point = Annotated[tuple[Metres, Metres], LAX]
+"""An ``[x, y]`` pair (m, north and east)."""
+Points = Annotated[list[Point], LAX, Field(min_length=2, max_length=MAX_POINTS)]
+Degrees = Annotated[float, Field(ge=-360, le=360)]
+"""An angle (deg) within one turn either way."""
+Latitude = Annotated[float, Field(ge=-90, le=90)]
+Longitude = Annotated[float, Field(ge=-180, le=180)]
+LatLon = Annotated[tuple[Latitude, Longitude], LAX]
 
 
 class VehicleSection(_Section):
@@ -51,59 +118,92 @@ class VehicleSection(_Section):
 class InitialSection(_Section):
     """``[initial]``: initial state; position and heading default to the path start."""
 
-    x: float | None = Field(None, description="north (m); default: path start")
-    y: float | None = Field(None, description="east (m); default: path start")
-    psi_deg: float | None = Field(None, description="heading (deg); default: path tangent")
-    u: float = Field(1.0, ge=0, le=3, description="surge relative to water (m/s)")
+    x: Metres | None = Field(None, description="north (m), within +-100 km; default: path "
+                                                "start")
+    y: Metres | None = Field(None, description="east (m), within +-100 km; default: path "
+                                                "start")
+    psi_deg: Degrees | None = Field(None, description="heading (deg), -360 to 360; default: "
+                                                      "path tangent")
+    u: float = Field(1.0, ge=0, le=3, description="surge relative to water (m/s), 0 to 3")
 
 
 class CurrentSection(_Section):
-    """``[current]``: constant sea current (m/s)."""
+    """``[current]``: constant sea current (m/s); its speed must stay below the surge the
+    vehicle is commanded (``speed.u_bar``, at most the vehicle's top speed)."""
 
-    north: float = Field(0.0, ge=-2, le=2)
-    east: float = Field(0.0, ge=-2, le=2)
+    north: float = Field(0.0, ge=-2, le=2, description="m/s, -2 to 2")
+    east: float = Field(0.0, ge=-2, le=2, description="m/s, -2 to 2")
+
+
+TurnRadius = Field(10.0, ge=0.1, le=10_000, description="corner radius (m), 0.1 to 10,000")
 
 
 class LinePath(_Section):
     kind: Literal["line"]
-    points: tuple[Point, Point]
+    points: Annotated[tuple[Point, Point], LAX] = Field(
+        description="[[x0, y0], [x1, y1]] (m), within +-100 km")
 
 
 class PointsPath(_Section):
     kind: Literal["points"]
-    points: list[Point] = Field(min_length=2)
+    points: Points = Field(description="the path samples [[x, y], ...] (m)")
 
 
-class PolylinePath(_Section):
+def _chord_length(points) -> float:
+    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(points))
+
+
+class _ResampledPath(_Section):
+    """A path resampled every 0.5 m: its length is limited (MAX_PATH_LENGTH_M)."""
+
+    @model_validator(mode="after")
+    def _not_too_long(self):
+        length = _chord_length(self.points)
+        if length > MAX_PATH_LENGTH_M:
+            raise _refuse(f"the points span {length / 1000:,.1f} km of path, more than "
+                          f"the {MAX_PATH_LENGTH_M / 1000:,.0f} km a {self.kind} may "
+                          "have (it is sampled every 0.5 m)")
+        return self
+
+
+class PolylinePath(_ResampledPath):
     kind: Literal["polyline"]
-    points: list[Point] = Field(min_length=2)
-    turn_radius: float = Field(10.0, gt=0, description="corner radius (m)")
+    points: Points = Field(description="waypoints [[x, y], ...] (m)")
+    turn_radius: float = TurnRadius
 
 
-class SplinePath(_Section):
+class SplinePath(_ResampledPath):
     kind: Literal["spline"]
-    points: list[Point] = Field(min_length=2)
+    points: Points = Field(description="points to pass through [[x, y], ...] (m)")
 
 
 class ArcPath(_Section):
     kind: Literal["arc"]
     center: Point
-    radius: float = Field(gt=0, description="m")
-    start_deg: float = Field(0.0, description="bearing of the start point from the centre")
-    sweep_deg: float = Field(description="swept angle, positive clockwise (deg)")
+    radius: float = Field(ge=0.1, le=10_000, description="m, 0.1 to 10,000")
+    start_deg: Degrees = Field(0.0, description="bearing of the start point from the centre "
+                                                "(deg), -360 to 360")
+    sweep_deg: float = Field(ge=-3600, le=3600, description="swept angle, positive clockwise "
+                                                            "(deg), non-zero, -3600 to 3600")
 
     @model_validator(mode="after")
     def _nonzero_sweep(self):
         if self.sweep_deg == 0.0:
             raise ValueError("sweep_deg must be non-zero")
+        length = self.radius * math.radians(abs(self.sweep_deg))
+        if length > MAX_PATH_LENGTH_M:
+            raise _refuse(f"radius x sweep is {length / 1000:,.1f} km of arc, more than "
+                          f"the {MAX_PATH_LENGTH_M / 1000:,.0f} km an arc may have")
+        if length < 0.01:
+            raise _refuse(f"radius x sweep is {length:.3g} m of arc: at least 1 cm")
         return self
 
 
 class BellPath(_Section):
     kind: Literal["bell"]
     variant: Literal["paper", "sharp"] = "paper"
-    origin: Point = (0.0, 0.0)
-    heading_deg: float = 0.0
+    origin: Point = Field((0.0, 0.0), description="start of the lead-in [x, y] (m)")
+    heading_deg: Degrees = Field(0.0, description="direction of the base line (deg)")
 
 
 class FilePath(_Section):
@@ -115,12 +215,22 @@ class FilePath(_Section):
     GeoJSON and GPX tracks)."""
 
     kind: Literal["file"]
-    file: str
-    origin: Point | None = Field(None, description="[lat, lon] of the NED origin (deg)")
-    turn_radius: float = Field(10.0, gt=0, description="corner radius for waypoint lists (m)")
+    file: str = Field(min_length=1, max_length=4096,
+                      description="the file, relative to the scenario file")
+    origin: LatLon | None = Field(None, description="[lat, lon] of the NED origin (deg)")
+    turn_radius: float = Field(10.0, ge=0.1, le=10_000,
+                               description="corner radius for waypoint lists (m), 0.1 to "
+                                           "10,000")
     as_waypoints: bool | None = Field(
         None, description="the points are waypoints (true) or samples (false); default: "
                           "as the file format says")
+
+    @field_validator("file")
+    @classmethod
+    def _plain_name(cls, value: str) -> str:
+        if "\x00" in value:
+            raise _refuse("the file name contains a NUL byte")
+        return value
 
 
 PathSection = Annotated[
@@ -140,16 +250,22 @@ class _GuidanceBase(LapierreSection):
     """``[guidance]``: which law, its rate, the paper's law's gains (eqs. 7-9) in the
     table itself and every other law's parameters in ``[guidance.<law>]``."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
     law: Literal[tuple(LAWS)] = "lapierre"
-    rate_hz: float = Field(10.0, gt=0, le=1000, description="guidance rate")
+    rate_hz: float = Field(10.0, ge=0.01, le=1000, description="guidance rate (Hz), 0.01 to "
+                                                               "1000, dividing 1/dt")
 
     def law_params(self):
         """The chosen law's SI parameter record."""
         spec = LAWS[self.law]
         section = self if spec.top_level else getattr(self, spec.name)
         return section.to_params()
+
+    def law_section(self):
+        """The chosen law's table (``[guidance]`` itself for the paper's law)."""
+        spec = LAWS[self.law]
+        return self if spec.top_level else getattr(self, spec.name)
 
 
 GuidanceSection = create_model("GuidanceSection", __base__=_GuidanceBase, **_law_tables())
@@ -158,13 +274,16 @@ GuidanceSection = create_model("GuidanceSection", __base__=_GuidanceBase, **_law
 class SpeedSection(_Section):
     """``[speed]``: heuristic speed adaptation (paper eqs. 10-11)."""
 
-    u_bar: float = Field(1.0, gt=0, le=3, description="desired surge (m/s)")
+    u_bar: float = Field(1.0, gt=0, le=3, description="desired surge (m/s), up to 3")
     adaptation: bool = True
-    u_min: float = Field(0.6, gt=0, description="m/s")
-    u_max: float = Field(1.0, gt=0, description="m/s")
-    horizon: float = Field(15.0, ge=0, description="curvature preview h (m)")
-    r_sat_deg_s: float = Field(7.5, gt=0, description="r* at which eq. 10 gives u_min")
-    k_u: float = Field(20.0, ge=0, description="curvature sensitivity of eq. 11 (m)")
+    u_min: float = Field(0.6, gt=0, le=3, description="m/s, up to 3, < u_max")
+    u_max: float = Field(1.0, gt=0, le=3, description="m/s, up to 3")
+    horizon: float = Field(15.0, ge=0, le=1000, description="curvature preview h (m), 0 to "
+                                                            "1000")
+    r_sat_deg_s: float = Field(7.5, ge=0.1, le=90, description="r* at which eq. 10 gives "
+                                                               "u_min (deg/s), 0.1 to 90")
+    k_u: float = Field(20.0, ge=0, le=1000, description="curvature sensitivity of eq. 11 (m), "
+                                                        "0 to 1000")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -181,14 +300,21 @@ class ControlSection(_Section):
     Every key defaults to the plant's own design (Charlie: ``omega_u`` 0.5, ``zeta_u`` 1.0,
     ``omega_r`` 0.2 and ``yaw_rate_limit_deg_s`` 6.20713, both calibrated against the
     paper's straight-line trials, ``docs/calibration.md``; ``zeta_r`` 0.9; the Otter:
-    ``docs/otter-model.md``)."""
+    ``docs/otter-model.md``). A loop's natural frequency times ``simulation.dt`` may not
+    exceed 1.5 (the discrete loop would not hold its design)."""
 
-    omega_u: float | None = Field(None, gt=0, description="surge loop natural frequency (rad/s)")
-    zeta_u: float | None = Field(None, gt=0, description="surge loop damping ratio")
-    omega_r: float | None = Field(None, gt=0,
-                                  description="yaw-rate loop natural frequency (rad/s)")
-    zeta_r: float | None = Field(None, gt=0, description="yaw-rate loop damping ratio")
-    yaw_rate_limit_deg_s: float | None = Field(None, gt=0, le=90, description="|r*| limit")
+    omega_u: float | None = Field(None, ge=0.01, le=10,
+                                  description="surge loop natural frequency (rad/s), 0.01 to "
+                                              "10")
+    zeta_u: float | None = Field(None, ge=0.1, le=10, description="surge loop damping ratio, "
+                                                                  "0.1 to 10")
+    omega_r: float | None = Field(None, ge=0.01, le=10,
+                                  description="yaw-rate loop natural frequency (rad/s), 0.01 "
+                                              "to 10")
+    zeta_r: float | None = Field(None, ge=0.1, le=10, description="yaw-rate loop damping "
+                                                                  "ratio, 0.1 to 10")
+    yaw_rate_limit_deg_s: float | None = Field(None, ge=0.1, le=90,
+                                               description="|r*| limit (deg/s), 0.1 to 90")
 
     def design(self, default):
         """``default`` (a plant's :class:`~usvgnc.control.ControlDesign`) with these keys."""
@@ -198,11 +324,14 @@ class ControlSection(_Section):
         return default._replace(**over)
 
 
+Seconds = Annotated[float, Field(ge=0, le=86400)]
+
+
 class GpsOutage(_Section):
     """``[[navigation.gps_outage]]``: no GPS fix for ``start <= t < end`` (s)."""
 
-    start: float = Field(ge=0)
-    end: float = Field(gt=0)
+    start: Seconds = Field(description="s, 0 to 86400")
+    end: Seconds = Field(description="s, 0 to 86400, > start")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -214,12 +343,18 @@ class GpsOutage(_Section):
 class FilterSection(_Section):
     """``[navigation.filter]``: EKF tuning (defaults in ``docs/navigation.md``)."""
 
-    q_pos: float = Field(1e-3, gt=0, description="position disturbance (m^2/s)")
-    q_psi: float = Field(1e-6, gt=0, description="heading disturbance (rad^2/s)")
-    q_u: float = Field(1e-3, gt=0, description="eq. 5 model error (m^2/s^3)")
-    q_r: float = Field(1e-4, gt=0, description="eq. 6 model error (rad^2/s^3)")
-    q_current: float = Field(1e-6, gt=0, description="current random walk (m^2/s^3)")
-    gate_prob: float = Field(0.999, gt=0, lt=1, description="chi-square gate probability")
+    q_pos: float = Field(1e-3, ge=1e-8, le=10, description="position disturbance (m^2/s), "
+                                                          "1e-8 to 10")
+    q_psi: float = Field(1e-6, ge=1e-12, le=1, description="heading disturbance (rad^2/s), "
+                                                          "1e-12 to 1")
+    q_u: float = Field(1e-3, ge=1e-8, le=1, description="eq. 5 model error (m^2/s^3), 1e-8 "
+                                                       "to 1")
+    q_r: float = Field(1e-4, ge=1e-10, le=1, description="eq. 6 model error (rad^2/s^3), "
+                                                        "1e-10 to 1")
+    q_current: float = Field(1e-6, ge=1e-12, le=1, description="current random walk "
+                                                              "(m^2/s^3), 1e-12 to 1")
+    gate_prob: float = Field(0.999, ge=0.5, le=0.999999,
+                             description="chi-square gate probability, 0.5 to 0.999999")
 
 
 class NavigationSection(_Section):
@@ -227,21 +362,27 @@ class NavigationSection(_Section):
     the estimate of the extended Kalman filter from simulated GPS, compass and gyro."""
 
     mode: Literal["ideal", "ekf"] = "ideal"
-    gps_rate_hz: float = Field(1.0, gt=0, le=100)
-    gps_sigma_m: float = Field(1.0, ge=0, le=100)
-    gps_latency_s: float = Field(0.0, ge=0, le=5)
-    gps_outlier_prob: float = Field(0.0, ge=0, le=1)
-    gps_outlier_m: float = Field(50.0, ge=0)
-    compass_rate_hz: float = Field(10.0, gt=0, le=1000)
-    compass_sigma_deg: float = Field(1.0, ge=0, le=45)
-    compass_bias_deg: float = Field(0.0, ge=-45, le=45)
-    gyro_rate_hz: float = Field(10.0, ge=0, le=1000)
-    gyro_sigma_deg_s: float = Field(0.2, ge=0, le=45)
-    gps_outage: tuple[GpsOutage, ...] = ()
-    gps_timeout_s: float = Field(10.0, gt=0, description="no fix for this long: safe action")
+    gps_rate_hz: float = Field(1.0, ge=0.01, le=100, description="Hz, 0.01 to 100")
+    gps_sigma_m: float = Field(1.0, ge=0, le=100, description="m, 0 to 100")
+    gps_latency_s: float = Field(0.0, ge=0, le=5, description="s, 0 to 5")
+    gps_outlier_prob: float = Field(0.0, ge=0, le=0.5,
+                                    description="probability that a fix is an outlier, 0 to "
+                                                "0.5")
+    gps_outlier_m: float = Field(50.0, ge=0, le=1000, description="outlier displacement (m), "
+                                                                  "0 to 1000")
+    compass_rate_hz: float = Field(10.0, ge=0.01, le=1000, description="Hz, 0.01 to 1000")
+    compass_sigma_deg: float = Field(1.0, ge=0, le=45, description="deg, 0 to 45")
+    compass_bias_deg: float = Field(0.0, ge=-45, le=45, description="deg, -45 to 45")
+    gyro_rate_hz: float = Field(10.0, ge=0, le=1000, description="Hz, 0 (no gyro) to 1000")
+    gyro_sigma_deg_s: float = Field(0.2, ge=0, le=45, description="deg/s, 0 to 45")
+    gps_outage: Annotated[tuple[GpsOutage, ...], LAX, Field(max_length=10_000)] = ()
+    gps_timeout_s: float = Field(10.0, ge=0.1, le=3600,
+                                 description="no fix for this long: safe action (s), 0.1 to "
+                                             "3600")
     degraded_action: Literal["hold", "stop"] = Field(
         "hold", description="hold: slow down and hold heading; stop: propellers off")
-    degraded_speed: float = Field(0.6, gt=0, description="surge while holding (m/s)")
+    degraded_speed: float = Field(0.6, gt=0, le=3, description="surge while holding (m/s), "
+                                                               "up to 3")
     filter: FilterSection = FilterSection()
 
 
@@ -249,15 +390,23 @@ class MissionSection(_Section):
     """``[mission]``: what happens at the path end; or a line-inversion trial."""
 
     kind: Literal["path", "line_inversion"] = "path"
-    maneuvers: int = Field(6, ge=1, le=1000, description="line inversions (U-turns)")
-    steady_s: float = Field(60.0, gt=0, description="steady state before each inversion (s)")
-    steady_band_m: float = Field(0.5, gt=0, description="|y1| band of the steady trigger")
-    steady_angle_deg: float = Field(5.0, gt=0, le=90, description="|beta - phi| band")
+    maneuvers: int = Field(6, ge=1, le=1000, description="line inversions (U-turns), 1 to "
+                                                         "1000")
+    steady_s: float = Field(60.0, ge=0.1, le=3600,
+                            description="steady state before each inversion (s), 0.1 to 3600")
+    steady_band_m: float = Field(0.5, gt=0, le=100,
+                                 description="|y1| band of the steady trigger (m), up to 100")
+    steady_angle_deg: float = Field(5.0, gt=0, le=90, description="|beta - phi| band (deg), "
+                                                                  "up to 90")
     end: Literal["stop", "circle", "reverse", "loop"] = "circle"
-    legs: int = Field(1, ge=0, description="path traversals for reverse/loop (0: no limit)")
+    legs: int = Field(1, ge=0, le=100_000,
+                      description="path traversals for reverse/loop (0: no limit)")
     final: Literal["stop", "circle"] = Field("circle", description="after the last leg")
-    circle_yaw_rate_deg_s: float = Field(6.0, description="safety manoeuvre yaw rate")
-    circle_speed: float = Field(0.6, gt=0, description="safety manoeuvre surge (m/s)")
+    circle_yaw_rate_deg_s: float = Field(6.0, ge=-90, le=90,
+                                         description="safety manoeuvre yaw rate (deg/s), -90 "
+                                                     "to 90")
+    circle_speed: float = Field(0.6, gt=0, le=3, description="safety manoeuvre surge (m/s), "
+                                                             "up to 3")
 
     @model_validator(mode="after")
     def _legs(self):
@@ -267,11 +416,27 @@ class MissionSection(_Section):
 
 
 class SimulationSection(_Section):
-    """``[simulation]``: integration settings."""
+    """``[simulation]``: integration settings. A run records every step and holds the
+    whole record in memory: ``duration / dt + 1`` rows, at most 2,000,000."""
 
-    duration: float = Field(300.0, gt=0, le=86400, description="s")
-    dt: float = Field(0.1, gt=0, le=1.0, description="integration step (s)")
-    seed: int = Field(1, ge=0)
+    duration: float = Field(300.0, gt=0, le=86400, description="s, up to 86400 (a day)")
+    dt: float = Field(0.1, ge=1e-4, le=1.0, description="integration step (s), 1e-4 to 1")
+    seed: int = Field(1, ge=0, le=2**63 - 1, description="seed of the sensor noise")
+
+    @model_validator(mode="after")
+    def _record_size(self):
+        if self.duration < self.dt:
+            raise _refuse(f"duration ({self.duration:g} s) must be at least one step dt "
+                          f"({self.dt:g} s)")
+        rows = round(self.duration / self.dt) + 1
+        if rows > MAX_RECORD_ROWS:
+            raise _refuse(
+                f"duration / dt = {self.duration:g} s / {self.dt:g} s gives {rows:,} rows, "
+                f"more than the {MAX_RECORD_ROWS:,} a run may record (the whole record is "
+                f"held in memory, {rows * len(COLUMNS) * 8 / 1e9:,.1f} GB here; "
+                "--every and Parquet thin only the file written): shorten duration or "
+                "enlarge dt")
+        return self
 
 
 class GeoSection(_Section):
@@ -284,9 +449,7 @@ class GeoSection(_Section):
     stay in local metres; a ``[path] kind = "file"`` with an ``origin`` then sets it.
     """
 
-    origin: tuple[Annotated[float, Field(ge=-90, le=90)],
-                  Annotated[float, Field(ge=-180, le=180)]] | None = Field(
-        None, description="[lat, lon] of the local NED origin (deg)")
+    origin: LatLon | None = Field(None, description="[lat, lon] of the local NED origin (deg)")
 
 
 class Scenario(_Section):
@@ -362,8 +525,13 @@ def parse_scenario(data: dict, source: str = "<scenario>", model: type = Scenari
     """Validate a scenario mapping; raise :class:`ConfigError` with one line on error.
 
     ``model``: :class:`Scenario` or a subclass of it (the Python API's, whose path is an
-    object built in Python).
+    object built in Python). After each key's type and range, the keys are checked
+    against each other (:func:`check_scenario`).
     """
+    source = clean(source, 500)
+    deep = nesting_depth(data)
+    if deep is not None:
+        raise ConfigError(one_line(source, deep, f"nested deeper than {MAX_NESTING} levels"))
     try:
         sc = model.model_validate(data)
     except ValidationError as exc:
@@ -372,24 +540,168 @@ def parse_scenario(data: dict, source: str = "<scenario>", model: type = Scenari
         sc.vehicle.plant_params()
     except ValidationError as exc:
         raise ConfigError(_format_error(source, exc, ("vehicle", "params"))) from None
+    problem = check_scenario(sc)
+    if problem is not None:
+        key, msg = problem
+        raise ConfigError(one_line(source, key.split("."), msg))
     return sc
+
+
+def check_scenario(sc: Scenario) -> tuple[str, str] | None:
+    """The first disagreement between the keys of a validated scenario, as ``(dotted key,
+    problem)``; None when they agree. See the module docstring for what is checked."""
+    plant = PLANTS[sc.vehicle.model]
+    overrides = plant.overrides.model_validate(sc.vehicle.params)
+    vp = overrides.apply(plant.defaults, sc.vehicle.sway)
+    check = getattr(overrides, "check", None)
+    problem = check(vp) if check is not None else None
+    if problem is not None:
+        return f"vehicle.params.{problem[0]}", problem[1]
+    top_speed = getattr(overrides, "top_speed", None)
+    top = top_speed(vp) if top_speed is not None else math.inf
+    for check in (_current_problem, _step_problem, _tracking_problem, _loop_problem):
+        problem = check(sc, vp, top)
+        if problem is not None:
+            return problem
+    return None
+
+
+def _current_problem(sc: Scenario, vp, top: float):
+    c = sc.current
+    speed = math.hypot(c.north, c.east)
+    surge = min(sc.speed.u_bar, top)
+    if speed > 0.0 and speed >= surge:
+        key = "current.north" if abs(c.north) >= abs(c.east) else "current.east"
+        return key, (f"a current of {speed:.3g} m/s is not slower than the surge the "
+                     f"vehicle is commanded, {surge:.3g} m/s (speed.u_bar = "
+                     f"{sc.speed.u_bar:g} m/s, top speed of {sc.vehicle.model} {top:.3g} m/s): "
+                     "it could not make headway against it")
+    return None
+
+
+def _step_problem(sc: Scenario, vp, top: float):
+    dt = sc.simulation.dt
+    spec = CONTROLLERS.get(sc.vehicle.model)
+    if spec is not None:
+        design = sc.control.design(spec.design)
+        for name in ("omega_u", "omega_r"):
+            omega = getattr(design, name)
+            if omega * dt > LOOP_STEP:
+                key = f"control.{name}" if getattr(sc.control, name) is not None else \
+                    "simulation.dt"
+                return key, (f"{name} x dt = {omega:g} rad/s x {dt:g} s = {omega * dt:.3g} "
+                             f"exceeds {LOOP_STEP:g}: the discrete loop cannot hold its "
+                             f"design; use dt <= {LOOP_STEP / omega:.3g} s or a lower {name}")
+    overrides = PLANTS[sc.vehicle.model].overrides
+    max_yaw_rate = getattr(overrides, "max_yaw_rate", None)
+    r = max_yaw_rate(vp) if max_yaw_rate is not None else math.inf
+    if not math.isfinite(r):
+        r = math.radians(90.0)
+    u = max(top if math.isfinite(top) else 3.0, sc.initial.u)
+    rate = max(abs(surge_acceleration_du(vp.model, u)), abs(yaw_acceleration_dr(vp.model, r)))
+    if rate * dt > RK4_STABLE_STEP:
+        return "simulation.dt", (
+            f"{sc.vehicle.model}'s fastest mode decays at {rate:.3g} 1/s (surge at "
+            f"{u:.3g} m/s, yaw at its full-turn rate {math.degrees(r):.3g} deg/s): dt = "
+            f"{dt:g} s is too long for RK4 (rate x dt <= {RK4_STABLE_STEP:g}); use dt <= "
+            f"{RK4_STABLE_STEP / rate:.3g} s")
+    if sc.navigation.mode == "ekf":
+        return _filter_problem(sc, vp, u, r)
+    return None
+
+
+def _filter_problem(sc: Scenario, vp, u: float, r: float):
+    """The EKF propagates its covariance with ``Phi = I + A h + A^2 h^2 / 2`` over sub-steps
+    ``h <= max_predict_dt``: ``lambda h`` of the stiffest mode must stay below
+    :data:`FILTER_STEP`, ``lambda`` at the largest surge and at the full-turn yaw rate plus
+    three gyro standard deviations (the estimate's spread)."""
+    dt = sc.simulation.dt
+    h = dt / max(1, math.ceil(dt / _MAX_PREDICT_DT - 1e-9))
+    r_est = r + 3.0 * math.radians(sc.navigation.gyro_sigma_deg_s)
+    rate = max(abs(surge_acceleration_du(vp.model, u)),
+               abs(yaw_acceleration_dr(vp.model, r_est)))
+    if rate * h > FILTER_STEP:
+        return "simulation.dt", (
+            f"the EKF's covariance step h = {h:.3g} s is too long for the {rate:.3g} 1/s of "
+            f"{sc.vehicle.model}'s fastest mode (surge at {u:.3g} m/s, yaw at "
+            f"{math.degrees(r_est):.3g} deg/s, the full-turn rate plus three gyro sigmas): "
+            f"rate x h <= {FILTER_STEP:g}; use dt <= {FILTER_STEP / rate:.3g} s")
+    return None
+
+
+_MAX_PREDICT_DT = inspect.signature(ekf_params_from_vehicle).parameters["max_predict_dt"].default
+
+
+def _tracking_problem(sc: Scenario, vp, top: float):
+    g = sc.guidance
+    period = 1.0 / g.rate_hz
+    section = g.law_section()
+    prefix = "guidance" if LAWS[g.law].top_level else f"guidance.{g.law}"
+    for name in ("k2", "k_s"):
+        gain = getattr(section, name, None)
+        if gain is not None and gain * period > TRACKING_STEP:
+            return f"{prefix}.{name}", (
+                f"{name} x guidance period = {gain:g} 1/s x {period:g} s = "
+                f"{gain * period:.3g} exceeds {TRACKING_STEP:g}: the path point would "
+                f"overshoot at each update; lower {name} or raise guidance.rate_hz")
+    return None
+
+
+def _loop_problem(sc: Scenario, vp, top: float):
+    m = sc.mission
+    if m.kind != "path" or m.end != "loop" or m.legs != 0:
+        return None
+    if path_is_closed(sc.path) is False:
+        return "mission.legs", _OPEN_LOOP
+    return None
+
+
+_OPEN_LOOP = ("end = 'loop' with legs = 0 (no limit) on an open path restarts it at its "
+              "start, with a jump of the path point, for ever: close the path (last point = "
+              "first), give legs, or use end = 'reverse'")
+
+
+def path_is_closed(p) -> bool | None:
+    """Whether the path of a ``[path]`` section ends where it starts (as
+    :attr:`~usvgnc.paths.core.Path.closed`); None for a file, known only once read."""
+    if p.kind in ("line", "bell"):
+        return False
+    if p.kind == "arc":
+        turns = abs(p.sweep_deg) / 360.0
+        return round(turns) >= 1 and abs(turns - round(turns)) * 2 * math.pi * p.radius < 1e-6
+    if p.kind in ("points", "polyline", "spline"):
+        (x0, y0), (x1, y1) = p.points[0], p.points[-1]
+        return math.hypot(x1 - x0, y1 - y0) < 1e-6 * max(1.0, _chord_length(p.points))
+    closed = getattr(p, "closed", None)
+    return None if closed is None else bool(closed)
 
 
 def read_toml(file: str | FsPath, what: str = "") -> dict:
     """Parse a TOML file; any failure is one :class:`ConfigError` line naming the file.
 
-    ``what`` names the kind of file in the messages (e.g. "base scenario").
+    ``what`` names the kind of file in the messages (e.g. "base scenario"). The file must
+    be a regular file of at most 50 MiB (:func:`~usvgnc._validation.read_text_file`) whose
+    tables and arrays nest at most 32 deep.
     """
-    file = FsPath(file)
+    name = clean(str(file), 500)
     kind = f"{what} file" if what else "file"
     try:
-        return tomllib.loads(file.read_text(encoding="utf-8"))
+        text = read_text_file(file)
     except FileNotFoundError:
-        raise ConfigError(f"{file}: {kind} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{file}: cannot read {kind} ({exc})") from None
+        raise ConfigError(f"{name}: {kind} not found") from None
+    except UnreadableFileError as exc:
+        raise ConfigError(f"{name}: cannot read {kind}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{file}: invalid TOML: {exc}") from None
+        raise ConfigError(clean(f"{name}: invalid TOML: {exc}")) from None
+    except RecursionError:
+        raise ConfigError(f"{name}: invalid TOML: nested deeper than {MAX_NESTING} "
+                          "levels") from None
+    deep = nesting_depth(data)
+    if deep is not None:
+        raise ConfigError(one_line(name, deep, f"nested deeper than {MAX_NESTING} levels"))
+    return data
 
 
 def load_scenario(file: str | FsPath) -> Scenario:
@@ -397,12 +709,23 @@ def load_scenario(file: str | FsPath) -> Scenario:
     return parse_scenario(read_toml(file), str(file))
 
 
-def build_path(section, base_dir: FsPath | None = None, source: str = "<scenario>") -> Path:
-    """Build the :class:`Path` of a ``[path]`` section (files relative to ``base_dir``)."""
+def build_path(section, base_dir: FsPath | None = None, source: str = "<scenario>",
+               mission=None) -> Path:
+    """Build the :class:`Path` of a ``[path]`` section (files relative to ``base_dir``).
+
+    ``mission``: the scenario's ``[mission]``; given, a path file that turns out open is
+    refused for ``end = "loop"`` with ``legs = 0`` (the other kinds are checked when the
+    scenario is parsed).
+    """
+    source = clean(source, 500)
     try:
-        return _build_path(section, base_dir)
+        path = _build_path(section, base_dir)
     except PathError as exc:
-        raise ConfigError(f"{source}: path: {_strip_prefix(str(exc))}") from None
+        raise ConfigError(clean(f"{source}: path: {_strip_prefix(str(exc))}")) from None
+    if (mission is not None and mission.kind == "path" and mission.end == "loop"
+            and mission.legs == 0 and not path.closed):
+        raise ConfigError(f"{source}: mission.legs: {_OPEN_LOOP}")
+    return path
 
 
 def _strip_prefix(msg: str) -> str:

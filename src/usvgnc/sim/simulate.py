@@ -3,18 +3,28 @@
 This is a thin shell over the compiled :func:`usvgnc.sim.kernel.run_closed_loop`; it
 turns the edge configuration (degrees, names) into SI parameter records and back into
 named columns.
+
+:func:`check_run` is the run-time guard of a recorded run: a non-finite value anywhere in
+the record, or a speed beyond the physical bounds of :data:`RUN_BOUNDS`, is a
+:class:`~usvgnc.errors.RunFault` (exit 3 on the command line) rather than a trajectory of
+NaN or of absurd numbers. It checks the record after the run, in Python (a few
+vectorised passes over the record: under a millisecond for 6,000 rows, about 0.2 s for
+a million), so the compiled loops, their compile time and the batch's throughput are
+untouched.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from usvgnc.control import CONTROLLERS
+from usvgnc.errors import RunFault
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.mission import (
     END_CIRCLE,
@@ -44,13 +54,17 @@ from usvgnc.sim.scenario import NavigationSection, Scenario, build_path
 from usvgnc.vehicles import PLANTS
 
 __all__ = [
+    "RUN_BOUNDS",
+    "RunBounds",
     "SimResult",
     "build_sim",
+    "check_run",
     "initial_vehicle_state",
     "mission_params",
     "n_rows",
     "navigation_setup",
     "path_arrays_for",
+    "run_fault",
     "sensor_params",
     "simulate",
     "speed_params",
@@ -172,7 +186,7 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
     path between the runs that have the same ``[path]`` section).
     """
     if path is None:
-        path = build_path(sc.path, base_dir, source)
+        path = build_path(sc.path, base_dir, source, mission=sc.mission)
     vp = vehicle_params(sc)
     g = sc.guidance
     law = g.law_params()
@@ -224,9 +238,171 @@ def _idle_nav_state(nav_params):
 
 def simulate(sc: Scenario, base_dir: FsPath | None = None,
              source: str = "<scenario>") -> SimResult:
-    """Run one scenario; rows at ``t = 0, dt, ..., duration``."""
+    """Run one scenario; rows at ``t = 0, dt, ..., duration``.
+
+    The record is returned as computed, a diverged run included (a comparison measures
+    a run up to its divergence); :func:`check_run` tells whether it stayed within
+    physics (``usvgnc simulate`` and :func:`usvgnc.simulate` call it).
+    """
     sp, path, st, noise = build_sim(sc, base_dir, source)
     out = allocate_record(n_rows(sc))
     run_closed_loop(sp, path_arrays_for(sc, path), noise, st, out)
     columns = {name: out[:, j].copy() for j, name in enumerate(COLUMNS)}
     return SimResult(columns, path, sc, sp)
+
+
+# ------------------------------------------------------------------ run-time guard
+@dataclass(frozen=True)
+class RunBounds:
+    """Physical bounds of a run (SI); see :data:`RUN_BOUNDS`.
+
+    Attributes
+    ----------
+    ground_speed_m_s : float
+        Largest speed over ground ``U = |(x', y')|`` (eq. 1: water-relative velocity plus
+        the current), m/s.
+    target_speed_m_s : float
+        Largest speed ``|s'|`` of the path point (the virtual target, eq. 9, or the point a
+        law tracks) along the path while following it, m/s, beyond what closing its gap
+        to the vehicle explains: the bound at a step is ``target_speed_m_s + |s1| / dt``.
+        The virtual target of eq. 9 moves at ``s' = U cos(beta) + k2 s1``, and a scenario
+        is refused unless ``k2`` times the guidance period is at most 1 (so
+        ``k2 |s1| <= |s1| / dt``): a target that catches up from far away is fast but
+        legitimate, one faster than that has left the law's stable range. Steps in which
+        the target is held at the path start (``s = 0`` while the law asks ``s' < 0``) do
+        not count: it does not move.
+    """
+
+    ground_speed_m_s: float = 20.0
+    target_speed_m_s: float = 50.0
+
+
+RUN_BOUNDS = RunBounds()
+"""The bounds :func:`check_run` holds every run to: 20 m/s (about 39 knots) over ground
+and 50 m/s, plus its gap closing (``|s1| / dt``), for the path point along the path.
+
+The vehicles modelled are small survey USVs: Charlie (paper Sec. 2, about 1 m/s at full
+propeller speed) and the Otter (about 3 m/s); currents of harbours and coasts are below
+3 m/s. A vehicle beyond 20 m/s is a numerical or configuration failure, never a
+manoeuvre. The path point may legitimately run much faster than the vehicle while it
+closes a gap (the paper's law from a start 30 m off its target reaches about 20 m/s in
+its first second), hence the ``|s1| / dt`` term; a point faster than that, or than
+50 m/s on a law that tracks the closest point (whose ``s1`` is zero), has left the law's
+stable range (a gain of 1e6, a target restarted behind a vehicle far ahead of it): its
+"distance along the path" and its errors would mean nothing."""
+
+_GROUPS = (
+    (("t",), "the time"),
+    (("x", "y", "psi", "u", "v", "r", "U", "chi"), "the vehicle state"),
+    (("u_ref", "r_ref", "r_cmd"), "the speed and yaw-rate references"),
+    (("n", "delta", "n_diff"), "the actuators"),
+    (("x_hat", "y_hat", "psi_hat", "u_hat", "r_hat", "current_n_hat", "current_e_hat",
+      "gps_age_s", "nav_degraded"), "the navigation estimate"),
+)
+_WHAT = {name: what for names, what in _GROUPS for name in names}
+"""The part of the loop each column belongs to, for the message; the rest is guidance."""
+
+
+def _first(mask: np.ndarray) -> int:
+    """Index of the first True of ``mask``, or its length when there is none."""
+    k = int(np.argmax(mask)) if mask.size else 0
+    return k if mask.size and mask[k] else mask.size
+
+
+def _time(t: float) -> str:
+    return f"{t:.10g}" if math.isfinite(t) else repr(float(t))
+
+
+def run_fault(columns: Mapping[str, np.ndarray], source: str = "<scenario>",
+              bounds: RunBounds = RUN_BOUNDS, *,
+              record: np.ndarray | None = None) -> RunFault | None:
+    """The first fault of a recorded run, or None when it stayed within physics.
+
+    A fault is the earliest record (row) with a non-finite value in any column, a ground
+    speed ``U > bounds.ground_speed_m_s``, or, while following the path (``mode = 0``), a
+    path point speed ``|s'| > bounds.target_speed_m_s + |s1| / dt`` (not counted while the
+    point is held at the path start). At one instant a non-finite value comes first, then the
+    target speed, then the ground speed; among non-finite columns, the first in
+    :data:`~usvgnc.sim.kernel.COLUMNS` order (the state before what it feeds).
+
+    Parameters
+    ----------
+    columns : mapping of str to numpy.ndarray
+        The run's columns (at least ``t``, ``U``, ``s``, ``s1``, ``s_dot`` and ``mode``; every
+        column given is checked for finiteness).
+    source : str
+        The scenario's name, first in the message.
+    bounds : RunBounds
+        The bounds (default :data:`RUN_BOUNDS`).
+    record : numpy.ndarray, optional
+        The record the columns are views of, shape ``(rows, len(COLUMNS))`` in
+        :data:`~usvgnc.sim.kernel.COLUMNS` order: its finiteness is checked in one pass
+        over its rows (columns of a row-major record are strided: checking them one by
+        one reads the whole record once per column, 40x the memory traffic).
+
+    Returns
+    -------
+    usvgnc.errors.RunFault or None
+        The fault, not raised (a batch flags it in its row; :func:`check_run` raises it).
+    """
+    t = np.asarray(columns["t"], dtype=float)
+    n = t.size
+    best = (n, 3, "", math.nan)  # (row, rank, column, value): the earliest, then by rank
+    if record is not None:
+        finite = np.isfinite(record)
+        k = n if finite.all() else _first(~finite.all(axis=1))
+        if k < n:
+            j = _first(~np.isfinite(record[k]))
+            best = (k, 0, COLUMNS[j], float(record[k, j]))
+    else:
+        for name, col in columns.items():
+            col = np.asarray(col)
+            if col.dtype.kind not in "fc":
+                continue
+            k = _first(~np.isfinite(col))
+            if k < best[0]:
+                best = (k, 0, name, float(col[k]))
+    s = np.asarray(columns["s"], dtype=float)
+    s_dot = np.asarray(columns["s_dot"], dtype=float)
+    moving = (np.asarray(columns["mode"]) == 0) & ~((s <= 0.0) & (s_dot < 0.0))
+    dt = float(t[1] - t[0]) if n > 1 and t[1] > t[0] else math.inf
+    closing = np.abs(np.asarray(columns["s1"], dtype=float)) / dt
+    k = _first(moving & (np.abs(s_dot) > bounds.target_speed_m_s + closing))
+    if k < n and (k, 1) < best[:2]:
+        best = (k, 1, "s_dot", float(s_dot[k]))
+    ground = np.asarray(columns["U"], dtype=float)
+    k = _first(ground > bounds.ground_speed_m_s)
+    if k < n and (k, 2) < best[:2]:
+        best = (k, 2, "U", float(ground[k]))
+    k, rank, name, value = best
+    if k >= n:
+        return None
+    when = f"{source}: at t = {_time(float(t[k]))} s"
+    if rank == 0:
+        what = _WHAT.get(name, "the guidance")
+        message = f"{when} {what} became non-finite ({name} = {value!r})"
+    elif rank == 1:
+        message = (f"{when} the virtual target moved along the path at {abs(value):.4g} m/s "
+                   f"(bound {bounds.target_speed_m_s:g} m/s plus |s1| / dt = "
+                   f"{closing[k]:.4g} m/s): the guidance diverged "
+                   "(check its gains and the mission's path-end action)")
+    else:
+        message = (f"{when} the vehicle's speed over ground reached {value:.4g} m/s (bound "
+                   f"{bounds.ground_speed_m_s:g} m/s): the simulation diverged (check the "
+                   "vehicle and controller parameters and the current)")
+    return RunFault(message, t_s=float(t[k]), quantity=name, value=value)
+
+
+def check_run(columns: Mapping[str, np.ndarray], source: str = "<scenario>",
+              bounds: RunBounds = RUN_BOUNDS, *, record: np.ndarray | None = None) -> None:
+    """Raise the :func:`run_fault` of a recorded run, if it has one (parameters as
+    there).
+
+    Raises
+    ------
+    usvgnc.errors.RunFault
+        One line: ``<source>: at t = <t> s <what happened>``.
+    """
+    fault = run_fault(columns, source, bounds, record=record)
+    if fault is not None:
+        raise fault

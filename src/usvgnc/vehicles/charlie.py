@@ -290,24 +290,44 @@ def charlie_actuate(p, st, n_cmd, delta_cmd, dt):
 
 class CharlieOverrides(BaseModel):
     """``[vehicle.params]`` for Charlie: overrides of the coefficients (see
-    ``docs/charlie-model.md``)."""
+    ``docs/charlie-model.md``).
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    Each range spans about two orders of magnitude around :data:`CHARLIE_DEFAULT` (the
+    normalised coefficients of a 2-5 m USV); numbers must be finite and strings are never
+    read as numbers. :meth:`check` then refuses combinations no boat has: ``n_min >=
+    n_max``, no surge or no yaw damping, a rudder resistance that leaves less than a
+    quarter of the thrust at full rudder, a yaw bias the rudder cannot cancel with half
+    its travel, a top speed outside 0.1-10 m/s."""
 
-    m_u: float | None = Field(None, gt=0, description="surge inertia (normalised)")
-    k_u: float | None = Field(None, le=0, description="linear surge drag")
-    k_uu: float | None = Field(None, le=0, description="quadratic surge drag")
-    k_nndd: float | None = Field(None, le=0, description="rudder resistance")
-    I_r: float | None = Field(None, gt=0, description="yaw inertia (normalised)")
-    k_r: float | None = Field(None, le=0, description="linear yaw drag")
-    k_rr: float | None = Field(None, le=0, description="quadratic yaw drag")
-    k_n: float | None = Field(None, description="yaw asymmetry")
-    delta_max_deg: float | None = Field(None, gt=0, le=60, description="rudder limit (deg)")
-    delta_rate_max_deg_s: float | None = Field(None, gt=0, description="rudder rate (deg/s)")
-    n_min: float | None = Field(None, gt=0, description="minimum propeller rate underway")
-    n_max: float | None = Field(None, gt=0, description="maximum propeller rate")
-    k_v: float | None = Field(None, ge=0, description="leeway gain (s)")
-    tau_v: float | None = Field(None, gt=0, description="leeway time constant (s)")
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+    m_u: float | None = Field(None, ge=0.5, le=500,
+                              description="surge inertia (normalised, s), 0.5 to 500")
+    k_u: float | None = Field(None, ge=-10, le=0, description="linear surge drag, -10 to 0")
+    k_uu: float | None = Field(None, ge=-10, le=0,
+                               description="quadratic surge drag (s/m), -10 to 0")
+    k_nndd: float | None = Field(None, ge=-3, le=0,
+                                 description="rudder resistance (1/rad^2), -3 to 0, with "
+                                             "1 + k_nndd delta_max^2 >= 0.25")
+    I_r: float | None = Field(None, ge=0.05, le=50,
+                              description="yaw inertia (normalised), 0.05 to 50")
+    k_r: float | None = Field(None, ge=-10, le=0, description="linear yaw drag, -10 to 0")
+    k_rr: float | None = Field(None, ge=-10, le=0, description="quadratic yaw drag, -10 to 0")
+    k_n: float | None = Field(None, ge=-0.5, le=0.5,
+                              description="yaw asymmetry (rad of rudder), -0.5 to 0.5, at most "
+                                          "half the rudder limit")
+    delta_max_deg: float | None = Field(None, ge=1, le=60,
+                                        description="rudder limit (deg), 1 to 60")
+    delta_rate_max_deg_s: float | None = Field(None, ge=1, le=360,
+                                               description="rudder rate (deg/s), 1 to 360")
+    n_min: float | None = Field(None, ge=0.01, le=10,
+                                description="minimum propeller rate underway, 0.01 to 10, "
+                                            "< n_max")
+    n_max: float | None = Field(None, ge=0.01, le=10,
+                                description="maximum propeller rate, 0.01 to 10")
+    k_v: float | None = Field(None, ge=0, le=10, description="leeway gain (s), 0 to 10")
+    tau_v: float | None = Field(None, ge=0.5, le=100,
+                                description="leeway time constant (s), 0.5 to 100")
 
     def apply(self, defaults: CharlieParams, sway: bool) -> CharlieParams:
         """``defaults`` with these overrides and the leeway model on or off."""
@@ -318,6 +338,62 @@ class CharlieOverrides(BaseModel):
         if "delta_rate_max_deg_s" in over:
             over["delta_rate_max"] = math.radians(over.pop("delta_rate_max_deg_s"))
         return defaults._replace(model=defaults.model._replace(**model), sway=sway, **over)
+
+    @staticmethod
+    def top_speed(p: CharlieParams) -> float:
+        """Steady surge (m/s) straight ahead at ``n_max``, rudder centred: the positive
+        root of eq. 5, ``k_uu u^2 + k_u u + n_max^2 = 0`` (``inf`` without drag)."""
+        m = p.model
+        n2 = p.n_max * p.n_max
+        if m.k_uu < 0.0:
+            return (-m.k_u - math.sqrt(m.k_u * m.k_u - 4.0 * m.k_uu * n2)) / (2.0 * m.k_uu)
+        return n2 / -m.k_u if m.k_u < 0.0 else math.inf
+
+    @staticmethod
+    def max_yaw_rate(p: CharlieParams) -> float:
+        """Steady yaw rate (rad/s) at full thrust and full rudder, the yaw bias helping:
+        the positive root of eq. 6, ``|k_rr| r^2 + |k_r| r = n_max^2 (delta_max + |k_n|)``
+        (``inf`` without yaw drag)."""
+        m = p.model
+        torque = p.n_max * p.n_max * (p.delta_max + abs(m.k_n))
+        a, b = -m.k_rr, -m.k_r
+        if a > 0.0:
+            return (-b + math.sqrt(b * b + 4.0 * a * torque)) / (2.0 * a)
+        return torque / b if b > 0.0 else math.inf
+
+    def check(self, p: CharlieParams) -> tuple[str, str] | None:
+        """The first inconsistency of ``p`` (these overrides applied) as ``(key, problem)``,
+        the key one of these overrides; None when ``p`` is a boat."""
+        def key(*names):
+            return next((n for n in names if getattr(self, n) is not None), names[0])
+
+        if not p.n_min < p.n_max:
+            return key("n_min", "n_max"), f"n_min ({p.n_min:g}) must be < n_max ({p.n_max:g})"
+        m = p.model
+        if m.k_u == 0.0 and m.k_uu == 0.0:
+            return key("k_uu", "k_u"), ("k_u and k_uu cannot both be 0: without surge drag "
+                                        "the boat has no top speed")
+        if m.k_r == 0.0 and m.k_rr == 0.0:
+            return key("k_rr", "k_r"), ("k_r and k_rr cannot both be 0: without yaw drag "
+                                        "the boat has no steady turn")
+        thrust = 1.0 + m.k_nndd * p.delta_max * p.delta_max
+        if thrust < 0.25:
+            return key("k_nndd", "delta_max_deg"), (
+                f"at full rudder the thrust falls to {thrust:.3g} of its value (1 + k_nndd "
+                f"delta_max^2, eq. 5, k_nndd = {m.k_nndd:g}, delta_max = "
+                f"{math.degrees(p.delta_max):.3g} deg): it must keep at least 0.25, or the "
+                "boat is driven astern, where eq. 5 does not hold")
+        if abs(m.k_n) > 0.5 * p.delta_max:
+            return key("k_n", "delta_max_deg"), (
+                f"the yaw bias k_n n^2 needs {math.degrees(abs(m.k_n)):.3g} deg of rudder to "
+                f"cancel (eq. 6), more than half the rudder limit delta_max = "
+                f"{math.degrees(p.delta_max):.3g} deg: the boat could not be steered")
+        top = self.top_speed(p)
+        if not 0.1 <= top <= 10.0:
+            return key("n_max", "k_u", "k_uu"), (
+                f"the top speed is {top:.3g} m/s (eq. 5 at n_max = {p.n_max:g}, k_u = "
+                f"{m.k_u:g}, k_uu = {m.k_uu:g}), outside 0.1 to 10 m/s")
+        return None
 
 
 CHARLIE = register_plant(

@@ -559,18 +559,30 @@ def otter_initial_state(vp: OtterParams, x: float, y: float, psi: float,
 
 class OtterOverrides(BaseModel):
     """``[vehicle.params]`` for the Otter: overrides of its published data (SI); the
-    record is rebuilt from them (:func:`otter_params`)."""
+    record is rebuilt from them (:func:`otter_params`).
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    Numbers must be finite and within the ranges below (around Fossen's values); strings
+    are never read as numbers. :meth:`check` refuses a cruise speed at or above ``u_max``
+    and a top speed outside 0.1-10 m/s."""
 
-    payload: float | None = Field(None, ge=0, le=200, description="payload mass (kg)")
-    n_max: float | None = Field(None, gt=0, description="max propeller rate ahead (rad/s)")
-    n_min: float | None = Field(None, le=0, description="max propeller rate astern (rad/s)")
-    T_n: float | None = Field(None, gt=0, description="propeller time constant (s)")
-    T_sway: float | None = Field(None, gt=0, description="sway damping time constant (s)")
-    T_yaw: float | None = Field(None, gt=0, description="yaw damping time constant (s)")
-    u_max: float | None = Field(None, gt=0, description="speed of full bollard thrust (m/s)")
-    cruise_u: float | None = Field(None, gt=0, description="cruise speed for n (m/s)")
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+    payload: float | None = Field(None, ge=0, le=200, description="payload mass (kg), 0 to "
+                                                                  "200")
+    n_max: float | None = Field(None, ge=20, le=180,
+                                description="max propeller rate ahead (rad/s), 20 to 180")
+    n_min: float | None = Field(None, ge=-180, le=0,
+                                description="max propeller rate astern (rad/s), -180 to 0")
+    T_n: float | None = Field(None, ge=0.01, le=10,
+                              description="propeller time constant (s), 0.01 to 10")
+    T_sway: float | None = Field(None, ge=0.5, le=100,
+                                 description="sway damping time constant (s), 0.5 to 100")
+    T_yaw: float | None = Field(None, ge=0.5, le=100,
+                                description="yaw damping time constant (s), 0.5 to 100")
+    u_max: float | None = Field(None, ge=0.5, le=10,
+                                description="speed of full bollard thrust (m/s), 0.5 to 10")
+    cruise_u: float | None = Field(None, ge=0.1, le=10,
+                                   description="cruise speed for n (m/s), 0.1 to 10, < u_max")
 
     def apply(self, defaults: OtterParams, sway: bool) -> OtterParams:
         """``defaults`` rebuilt from its data with these overrides. ``sway`` is ignored:
@@ -579,6 +591,42 @@ class OtterOverrides(BaseModel):
         if not over:
             return defaults
         return otter_params(defaults.data._replace(**over))
+
+    @staticmethod
+    def top_speed(vp: OtterParams) -> float:
+        """Steady surge (m/s) straight ahead with both propellers at ``n_max``:
+        ``X_u u + X_uu |u| u + 2 k_pos n_max^2 = 0``."""
+        m = vp.model
+        thrust = 2.0 * m.k_pos * vp.n_max * vp.n_max
+        if m.X_uu < 0.0:
+            return (-m.X_u - math.sqrt(m.X_u * m.X_u - 4.0 * m.X_uu * thrust)) / (2.0 * m.X_uu)
+        return thrust / -m.X_u if m.X_u < 0.0 else math.inf
+
+    @staticmethod
+    def max_yaw_rate(vp: OtterParams) -> float:
+        """Steady yaw rate (rad/s) of the manoeuvring model with one propeller full ahead
+        and the other full astern: ``|N_rr| r^2 + |N_r| r = l_y (k_pos n_max^2 + k_neg
+        n_min^2)``."""
+        m = vp.model
+        moment = m.l_y * (m.k_pos * vp.n_max * vp.n_max + m.k_neg * vp.n_min * vp.n_min)
+        a, b = -m.N_rr, -m.N_r
+        if a > 0.0:
+            return (-b + math.sqrt(b * b + 4.0 * a * moment)) / (2.0 * a)
+        return moment / b if b > 0.0 else math.inf
+
+    def check(self, vp: OtterParams) -> tuple[str, str] | None:
+        """The first inconsistency of ``vp`` (these overrides applied) as ``(key,
+        problem)``; None when ``vp`` is a boat."""
+        d = vp.data
+        if not d.cruise_u < d.u_max:
+            return ("cruise_u" if self.cruise_u is not None else "u_max",
+                    f"cruise_u ({d.cruise_u:g} m/s) must be < u_max ({d.u_max:g} m/s)")
+        top = self.top_speed(vp)
+        if not 0.1 <= top <= 10.0:
+            return ("n_max" if self.n_max is not None else "u_max",
+                    f"the top speed is {top:.3g} m/s (full thrust at n_max = {vp.n_max:g} "
+                    "rad/s), outside 0.1 to 10 m/s")
+        return None
 
 
 OTTER_DEFAULT = otter_params(OTTER_DATA)

@@ -1,4 +1,5 @@
-"""Figures and the files of ``usvgnc compare``, written all or nothing."""
+"""Figures and the files of ``usvgnc compare``, written all or nothing (staged, then
+renamed into place: :func:`usvgnc.experiments.single.publish_dir`)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from usvgnc.experiments.compare.report import _figure_names, _shown, render_repo
 from usvgnc.experiments.compare.run import Comparison, run_comparison
 from usvgnc.experiments.compare.suite import SUITE
 from usvgnc.experiments.compare.summary import compare_csv, runs_csv
-from usvgnc.experiments.single import write_files
+from usvgnc.experiments.single import publish_dir
 
 
 def _figures(comp: Comparison) -> dict[str, bytes]:
@@ -53,10 +54,21 @@ def render_files(comp: Comparison) -> dict[str, bytes]:
 
 def compare_to_dir(plan: ComparePlan, out_dir: str | os.PathLike, **kwargs) -> Comparison:
     """Run the comparison (``kwargs`` of :func:`run_comparison`), render every file in
-    memory, then write them (each atomically), so an error leaves no partial result."""
+    memory, then write them all or none
+    (:func:`~usvgnc.experiments.single.publish_dir`: staged, renamed into place, with the
+    marker ``.usvgnc``; the files of an earlier comparison there that this one does not
+    write again go), so an error or an interrupt leaves no partial result.
+
+    Raises
+    ------
+    ConfigError
+        ``out_dir`` exists and is no directory.
+    OutputError
+        It cannot be written (one line); nothing was changed there.
+    """
     out = FsPath(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out: {out} exists and is not a directory")
     comp = run_comparison(plan, **kwargs)
-    write_files(out, render_files(comp))
+    publish_dir(out, render_files(comp), command="compare")
     return comp

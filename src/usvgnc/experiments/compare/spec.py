@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator
 
-from usvgnc._validation import first_error, one_line
+from usvgnc._validation import LAX, MAX_NESTING, STRICT, clean, first_error, nesting_depth, one_line
 from usvgnc.errors import ConfigError
 from usvgnc.experiments import trials
 from usvgnc.experiments.compare.suite import SUITE
@@ -23,16 +23,19 @@ class CompareSpec(BaseModel):
     None: every registered law / plant, the whole suite.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    description: str = ""
+    description: str = Field("", max_length=10_000)
     laws: dict[str, dict[str, Any]] | None = None
-    plants: tuple[str, ...] | None = Field(None, min_length=1)
-    scenarios: tuple[str, ...] | None = Field(None, min_length=1)
-    replicates: int = Field(3, ge=1, le=1000, description="seeds of each noisy scenario")
-    seed: int = Field(0, ge=0, description="SeedSequence seed of the replicates")
-    uturns: int = Field(6, ge=1, le=50, description="inversions of the line trials")
-    bell_legs: int = Field(trials.BELL_LEGS, ge=1, le=20, description="bell traversals")
+    plants: Annotated[tuple[str, ...], LAX] | None = Field(None, min_length=1, max_length=100)
+    scenarios: Annotated[tuple[str, ...], LAX] | None = Field(None, min_length=1,
+                                                             max_length=1000)
+    replicates: int = Field(3, ge=1, le=1000, description="seeds of each noisy scenario, 1 to "
+                                                          "1000")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="SeedSequence seed of the replicates")
+    uturns: int = Field(6, ge=1, le=50, description="inversions of the line trials, 1 to 50")
+    bell_legs: int = Field(trials.BELL_LEGS, ge=1, le=20, description="bell traversals, 1 to "
+                                                                      "20")
     base: dict[str, Any] = {}
     overrides: dict[str, dict[str, Any]] = {}
 
@@ -107,15 +110,24 @@ def _known(source: str, what: str, names: Sequence[str], registry: Iterable[str]
     seen = set()
     for name in names:
         if name not in registry:
-            raise ConfigError(f"{source}: {what}.{name}: unknown {label} (known: "
-                              f"{', '.join(registry)})")
+            raise ConfigError(clean(f"{source}: {what}.{name}: unknown {label} (known: "
+                                    f"{', '.join(registry)})"))
         if name in seen:
-            raise ConfigError(f"{source}: {what}.{name}: listed twice")
+            raise ConfigError(clean(f"{source}: {what}.{name}: listed twice"))
         seen.add(name)
 
 
 def parse_compare(data: Mapping, source: str = "<comparison>") -> CompareSpec:
-    """Validate a comparison mapping; raise :class:`ConfigError` with one line on error."""
+    """Validate a comparison mapping; raise :class:`ConfigError` with one line on error.
+
+    Types are strict (no string is read as a number) and nesting is limited to 32 levels;
+    the law tables are validated by each law's own section, and the scenarios with the
+    comparison's ``base`` and ``overrides`` by the scenario validation when they are built.
+    """
+    source = clean(source, 500)
+    deep = nesting_depth(data)
+    if deep is not None:
+        raise ConfigError(one_line(source, deep, f"nested deeper than {MAX_NESTING} levels"))
     try:
         spec = CompareSpec.model_validate(_restructure(data))
     except ValidationError as exc:
@@ -125,8 +137,8 @@ def parse_compare(data: Mapping, source: str = "<comparison>") -> CompareSpec:
     _known(source, "scenarios", spec.scenario_names, SUITE, "scenario")
     for name in spec.overrides:
         if name not in spec.scenario_names:
-            raise ConfigError(f"{source}: overrides.{name}: not a scenario of this "
-                              f"comparison ({', '.join(spec.scenario_names)})")
+            raise ConfigError(clean(f"{source}: overrides.{name}: not a scenario of this "
+                                    f"comparison ({', '.join(spec.scenario_names)})"))
     for law in spec.law_names:
         try:
             LAWS[law].section.model_validate(spec.law_params(law))
