@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import run
+from usvgnc.errors import ConfigError
 
 LINE = {"kind": "line", "points": [[0.0, 0.0], [2000.0, 0.0]]}
 OFF_LINE = {"x": 0.0, "y": -30.0, "psi_deg": 90.0, "u": 1.0}
@@ -133,11 +134,15 @@ def test_end_action_loop_on_a_closed_path_goes_round_without_stopping():
     assert np.max(np.abs(r["y1"][r.t > 60])) < 0.3
 
 
-def test_end_action_loop_on_an_open_path_restarts_from_the_start():
-    r = run(path=SHORT, initial={"x": 0.0, "y": 0.0}, mission={"end": "loop", "legs": 2},
+def test_end_action_loop_on_an_open_path_is_refused():
+    # the restart would jump the target back to the start; eq. 9 races it straight back
+    with pytest.raises(ConfigError, match=r"mission\.end: end = 'loop' on an open path"):
+        run(path=SHORT, initial={"x": 0.0, "y": 0.0}, mission={"end": "loop", "legs": 2},
             simulation={"duration": 500.0})
-    assert r["leg"].max() == 2
-    assert r["x"].max() < 125.0 and r["x"].min() > -40.0
+    # one traversal then the final action never restarts: allowed
+    r = run(path=SHORT, initial={"x": 0.0, "y": 0.0}, mission={"end": "loop", "legs": 1},
+            simulation={"duration": 200.0})
+    assert r["leg"].max() == 1
 
 
 def test_line_inversion_mission_inverts_after_each_steady_period():

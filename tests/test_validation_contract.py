@@ -148,9 +148,13 @@ CONSISTENCY = [
      "vehicle is commanded, 1.28 m/s (speed.u_bar = 2 m/s, top speed of charlie 1.28 "
      "m/s): it could not make headway against it"),
     (on_line(mission={"end": "loop", "legs": 0}),
-     "s.toml: mission.legs: end = 'loop' with legs = 0 (no limit) on an open path restarts "
-     "it at its start, with a jump of the path point, for ever: close the path (last point "
-     "= first), give legs, or use end = 'reverse'"),
+     "s.toml: mission.end: end = 'loop' on an open path would restart it at its start, with "
+     "a jump of the path point that the guidance races back to the vehicle: close the path "
+     "(last point = first) or use end = 'reverse'"),
+    (on_line(mission={"end": "loop", "legs": 2}),
+     "s.toml: mission.end: end = 'loop' on an open path would restart it at its start, with "
+     "a jump of the path point that the guidance races back to the vehicle: close the path "
+     "(last point = first) or use end = 'reverse'"),
     (on_line(guidance={"k2": 50.0}),
      "s.toml: guidance.k2: k2 x guidance period = 50 1/s x 0.1 s = 5 exceeds 1: the path "
      "point would overshoot at each update; lower k2 or raise guidance.rate_hz"),
@@ -224,7 +228,7 @@ def test_loop_without_a_limit_on_an_open_path_file_is_refused_when_built(tmp_pat
         if ok:
             assert build_path(sc.path, tmp_path, SRC, mission=sc.mission).closed
         else:
-            with pytest.raises(ConfigError, match=r"^s\.toml: mission\.legs: end = 'loop'"):
+            with pytest.raises(ConfigError, match=r"^s\.toml: mission\.end: end = 'loop'"):
                 build_path(sc.path, tmp_path, SRC, mission=sc.mission)
 
 

@@ -15,8 +15,10 @@ vehicle approach the start along the start tangent, which is safe; holding it at
 - ``END_CIRCLE``: the paper's safety manoeuvre, constant yaw rate at low speed.
 - ``END_REVERSE``: the path is driven back from end to start (the paper's trials), for
   ``legs`` traversals in all; then the ``final`` action (stop or circle).
-- ``END_LOOP``: a closed path is followed round again without a jump; an open path is
-  restarted at its beginning. ``legs`` traversals, then ``final``.
+- ``END_LOOP``: a closed path is followed round again without a jump, ``legs``
+  traversals, then ``final``. (An open path would be restarted at its beginning, a jump
+  of the target that eq. 9 races back to the vehicle: scenarios and run configurations
+  refuse it.)
 
 ``legs = 0`` means "no limit" for reverse and loop.
 

@@ -25,6 +25,7 @@ from usvgnc.guidance.types import GuidanceErrors, NavSolution
 from usvgnc.paths import builders
 from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
+from usvgnc.sim.scenario import open_loop_problem
 from usvgnc.sim.simulate import mission_params, speed_params
 
 __all__ = ["GuidanceOutput", "GuidanceRunner", "mission_path"]
@@ -104,8 +105,18 @@ def mission_path(cfg, base_dir: FsPath | None, source: str,
     """The path of a run: the ``[mission] file`` or the vehicle's downloaded waypoints.
 
     Geodetic points are placed about ``[geo] origin``, or about their first point; the
-    path's ``geodetic_origin`` says which.
+    path's ``geodetic_origin`` says which. ``end = "loop"`` on an open path is refused as
+    in a scenario (:func:`~usvgnc.sim.scenario.open_loop_problem`).
     """
+    path = _mission_path(cfg, base_dir, source, waypoints_latlon)
+    problem = open_loop_problem(cfg.mission, path.closed)
+    if problem is not None:
+        raise ConfigError(f"{source}: mission.end: {problem}")
+    return path
+
+
+def _mission_path(cfg, base_dir: FsPath | None, source: str,
+                  waypoints_latlon: list[tuple[float, float]] | None) -> Path:
     m = cfg.mission
     origin = cfg.geo.origin
     if m.resolved_source == "file":

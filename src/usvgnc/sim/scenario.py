@@ -11,7 +11,8 @@ field's description states (for a 2-5 m USV); types are strict (``dt = "0.1"`` o
 with each other (:func:`parse_scenario`): the vehicle's parameters make a boat, the current
 is slower than the commanded surge, the integration step resolves the vehicle's fastest
 mode and the controllers' bandwidths, the path point's gain suits the guidance period,
-``end = "loop"`` without a limit needs a closed path, and the record fits in memory.
+``end = "loop"`` for more than one traversal needs a closed path, and the record fits in
+memory.
 """
 
 from __future__ import annotations
@@ -59,8 +60,8 @@ from usvgnc.sim.kernel import COLUMNS
 from usvgnc.vehicles import PLANTS
 from usvgnc.vehicles.plant import surge_acceleration_du, yaw_acceleration_dr
 
-__all__ = ["Scenario", "build_path", "check_scenario", "load_scenario", "parse_scenario",
-           "read_toml"]
+__all__ = ["Scenario", "build_path", "check_scenario", "load_scenario", "open_loop_problem",
+           "parse_scenario", "read_toml"]
 
 RK4_STABLE_STEP = 2.5
 """Largest ``lambda dt`` allowed for the vehicle's fastest mode: classical RK4 is stable on
@@ -648,17 +649,26 @@ def _tracking_problem(sc: Scenario, vp, top: float):
 
 
 def _loop_problem(sc: Scenario, vp, top: float):
-    m = sc.mission
-    if m.kind != "path" or m.end != "loop" or m.legs != 0:
-        return None
-    if path_is_closed(sc.path) is False:
-        return "mission.legs", _OPEN_LOOP
+    if open_loop_problem(sc.mission, path_is_closed(sc.path)) is not None:
+        return "mission.end", _OPEN_LOOP
     return None
 
 
-_OPEN_LOOP = ("end = 'loop' with legs = 0 (no limit) on an open path restarts it at its "
-              "start, with a jump of the path point, for ever: close the path (last point = "
-              "first), give legs, or use end = 'reverse'")
+def open_loop_problem(mission, closed: bool | None) -> str | None:
+    """Why ``mission`` cannot run on a path that is ``closed`` (None when it can, or when
+    ``closed`` is not known yet): ``end = "loop"`` for more than one traversal needs a
+    closed path. On an open one the restart puts the path point back at the start, and
+    the virtual target of eq. 9 (``s' = U cos(beta) + k2 s1``) races it straight back to
+    the vehicle at the path's end at ``k2 s1``: tens of m/s and a "distance along the
+    path" never travelled, not a second traversal."""
+    looping = (getattr(mission, "kind", "path") == "path" and mission.end == "loop"
+               and mission.legs != 1)
+    return _OPEN_LOOP if looping and closed is False else None
+
+
+_OPEN_LOOP = ("end = 'loop' on an open path would restart it at its start, with a jump of "
+              "the path point that the guidance races back to the vehicle: close the path "
+              "(last point = first) or use end = 'reverse'")
 
 
 def path_is_closed(p) -> bool | None:
@@ -714,17 +724,17 @@ def build_path(section, base_dir: FsPath | None = None, source: str = "<scenario
     """Build the :class:`Path` of a ``[path]`` section (files relative to ``base_dir``).
 
     ``mission``: the scenario's ``[mission]``; given, a path file that turns out open is
-    refused for ``end = "loop"`` with ``legs = 0`` (the other kinds are checked when the
-    scenario is parsed).
+    refused for ``end = "loop"`` (:func:`open_loop_problem`; the other kinds are checked
+    when the scenario is parsed).
     """
     source = clean(source, 500)
     try:
         path = _build_path(section, base_dir)
     except PathError as exc:
         raise ConfigError(clean(f"{source}: path: {_strip_prefix(str(exc))}")) from None
-    if (mission is not None and mission.kind == "path" and mission.end == "loop"
-            and mission.legs == 0 and not path.closed):
-        raise ConfigError(f"{source}: mission.legs: {_OPEN_LOOP}")
+    problem = None if mission is None else open_loop_problem(mission, path.closed)
+    if problem is not None:
+        raise ConfigError(f"{source}: mission.end: {problem}")
     return path
 
 
