@@ -401,6 +401,36 @@ def test_simulate_interrupted_while_writing_is_130_with_one_line(tmp_path, monke
     assert_no_staging(tmp_path)
 
 
+def test_simulate_with_mcap_writes_the_log_and_the_directory_or_neither(tmp_path,
+                                                                         monkeypatch):
+    log = tmp_path / "logs" / "run.mcap"
+    # the directory cannot be written: no log either
+    fail_at_file(monkeypatch, 3, ENOSPC, tmp_path)
+    res, out = simulate(tmp_path, "--mcap", str(log))
+    assert error_line(res, 2) == (f"error: {out}: cannot write the output (No space left "
+                                  "on device); nothing was written there")
+    assert not out.exists() and not log.exists()
+    assert not log.parent.exists() or not any(log.parent.iterdir())
+    monkeypatch.undo()
+    # the log cannot be written: no directory either
+    import usvgnc.runtime.log as log_module
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(log_module, "LogWriter", full)
+    res, out = simulate(tmp_path, "--mcap", str(log))
+    assert error_line(res, 2) == (f"error: {log}: cannot write the MCAP log (No space left "
+                                  "on device); nothing was written there")
+    assert not out.exists() and not log.exists()
+    monkeypatch.undo()
+    # both fine: both there, no temporary file left
+    res, out = simulate(tmp_path, "--mcap", str(log))
+    assert res.exit_code == 0, res.output
+    assert (out / "trajectory.csv").exists() and log.stat().st_size > 0
+    assert sorted(p.name for p in log.parent.iterdir()) == ["run.mcap"]
+
+
 def fake_reproduction(monkeypatch, files):
     monkeypatch.setattr(reproduce_module, "run_reproduction", lambda **kw: "rep")
     monkeypatch.setattr(reproduce_module, "render_files", lambda rep, progress=None: files)

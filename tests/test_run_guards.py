@@ -14,6 +14,7 @@ import usvgnc.api
 from conftest import LINE_APPROACH_TOML
 from usvgnc.cli.main import app
 from usvgnc.errors import RunFault, USVError
+from usvgnc.metrics import run_metrics
 from usvgnc.sim.kernel import COLUMNS
 from usvgnc.sim.simulate import RUN_BOUNDS, check_run, run_fault
 
@@ -221,3 +222,25 @@ def test_a_target_restarted_behind_the_vehicle_is_refused_or_faulted():
         assert abs(info.value.value) > 90.0
     else:
         assert "mission." in str(info.value)
+
+
+# ------------------------------------------------------------------ the batch's flag
+@pytest.mark.parametrize("cols", [
+    columns(),
+    columns(x=with_value("x", 37, math.nan)),
+    columns(r=with_value("r", 12, math.inf)),
+    columns(U=with_value("U", 42, 25.0)),
+    columns(s_dot=with_value("s_dot", 20, 101.1)),
+    columns(s1=with_value("s1", 20, 30.0), s_dot=with_value("s_dot", 20, 349.0)),
+    columns(s1=with_value("s1", 20, 30.0), s_dot=with_value("s_dot", 20, 351.0)),
+    columns(s=np.zeros(100), s_dot=np.full(100, -80.0)),
+])
+def test_the_metrics_flag_a_fault_where_the_check_of_the_record_finds_it(cols):
+    # the batch keeps no record: its accumulator (the same as run_metrics') flags the
+    # fault as run_fault would find it in the record
+    fault = run_fault(cols)
+    flagged = run_metrics(cols)["fault_t_s"]
+    if fault is None:
+        assert flagged is None
+    else:
+        assert flagged == pytest.approx(fault.t_s)

@@ -536,7 +536,7 @@ def test_cli_sitl_serves_then_stops_on_sigterm():
                              f"udpout:127.0.0.1:{port}", "--speedup", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        hb = gcs.wait("HEARTBEAT", timeout=30)
+        hb = gcs.wait("HEARTBEAT", timeout=180)  # a fresh process: may compile cold first
         gpi = gcs.wait("GLOBAL_POSITION_INT")
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=10)

@@ -413,11 +413,12 @@ def _live_messages(t: float) -> list[dict]:
 
 
 def test_supervise_a_live_run_and_stop_it(gui, live_server):
+    from playwright.sync_api import expect  # waits for the page to get there
     from websockets.sync.client import connect
 
     page, log = gui
     page.get_by_test_id("tab-live").click()
-    assert page.get_by_test_id("stop").is_disabled()  # nothing to stop yet
+    expect(page.get_by_test_id("stop")).to_be_disabled()  # nothing to stop yet
     url = f"{live_server.ws_url}/ws/runtime?token={live_server.token}"
     with connect(url, open_timeout=5) as runtime:
         runtime.send(json.dumps({"topic": "/path", "data": {
@@ -441,7 +442,7 @@ def test_supervise_a_live_run_and_stop_it(gui, live_server):
 
         # STOP asks for a confirmation: the first click sends nothing
         stop = page.get_by_test_id("stop")
-        assert stop.is_enabled()
+        expect(stop).to_be_enabled()
         stop.click()
         with pytest.raises(TimeoutError):
             runtime.recv(timeout=0.5)
@@ -468,5 +469,5 @@ def test_supervise_a_live_run_and_stop_it(gui, live_server):
         assert command["path"]["points"] == drawn["points"]
         assert command["origin"] is None
     page.wait_for_function("() => !window.usvgnc.state().live.runtime_connected")
-    assert page.get_by_test_id("stop").is_disabled()
+    expect(page.get_by_test_id("stop")).to_be_disabled()
     assert_clean(log, live_server)

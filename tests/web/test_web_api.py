@@ -421,13 +421,17 @@ def test_preview_of_a_long_path_is_thinned_to_2000_samples(client):
     ({"path": {"kind": "file", "file": "/etc/passwd"}}, "<request>: path.kind: 'file' is not "),
     ({"path": {"kind": "polyline", "points": CORNERS, "turn_radius": 500}},
      "<request>: path: turn_radius 500 m is too large at corner"),
-    ({"path": {"kind": "polyline", "points": [[0, 0], [150_000, 0], [150_000, 50_000]]}},
-     "<request>: path: about 200000 m long; the web server builds paths up to 100000 m"),
+    # points within the 100 km of a local frame, but a path longer than the server builds
+    ({"path": {"kind": "polyline", "points": [[0, 0], [90_000, 0], [0, 100]]}},
+     "<request>: path: about 180000 m long; the web server builds paths up to 100000 m"),
+    # the scenario's own ranges come first (the same lines as the command line's)
     ({"path": {"kind": "arc", "center": [0, 0], "radius": 1000, "sweep_deg": 36000}},
-     "<request>: path: about 628319 m long"),
+     "<request>: path.sweep_deg: Input should be less than or equal to 3600 (got 36000)"),
     ({"path": {"kind": "points", "points": [[0, 0], [1e300, 0]]}},
-     "<request>: path.points: coordinates must be within 1e+07 m of the local origin"),
-    ({"path": {"kind": "bell", "origin": [0, 2e7]}}, "<request>: path.origin: coordinates"),
+     "<request>: path.points.1.0: Input should be less than or equal to 100000 (got 1e+300)"),
+    ({"path": {"kind": "bell", "origin": [0, 2e7]}},
+     "<request>: path.origin.1: Input should be less than or equal to 100000 (got "
+     "20000000.0)"),
 ])
 def test_bad_paths_get_422_with_one_line(client, body, detail):
     for route in ("/api/path/preview", "/api/path/export?format=csv"):
@@ -492,7 +496,7 @@ def test_import_takes_the_first_point_as_origin_and_as_waypoints_overrides(clien
     ("p.csv", b"x,y\n0,0\n", {}, "p.csv: needs at least 2 points, found 1"),
     ("p.gpx", b"\xff\xfe", {}, "p.gpx: not a UTF-8 text file"),
     ("far.gpx", b'<gpx><rte><rtept lat="44" lon="8"/><rtept lat="49" lon="8"/></rte></gpx>', {},
-     "far.gpx: about 555"),
+     "far.gpx: point 1 lies at x = 555100 m"),
     ("p.csv", b"x,y\n0,0\n1,0\n", {"origin_lat_deg": 44.0}, "<request>: origin_lon_deg: give both"),
     ("p.csv", b"x,y\n0,0\n1,0\n", {"turn_radius_m": -1}, "<request>: turn_radius_m: "),
     ("p.csv", b"x,y\n0,0\n1,0\n", {"origin_lat_deg": 91, "origin_lon_deg": 0},

@@ -111,6 +111,12 @@ def campaign(
     console.print(f"Wrote {result.runs_file} ({result.n_runs} runs, {chunks}"
                   + (f", {skipped} already done" if skipped else "") + f") and "
                   f"{result.summary_file}", soft_wrap=True)
+    if result.faulted:
+        n = len(result.faulted)
+        err_console.print(f"warning: {n} run{'s' if n != 1 else ''} left physics (first: run "
+                          f"{result.faulted[0]}; fault_t_s in runs.parquet): their metrics "
+                          "are not to be trusted", soft_wrap=True, markup=False,
+                          highlight=False)
 
 
 def register(app: typer.Typer) -> None:

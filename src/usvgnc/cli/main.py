@@ -9,6 +9,7 @@ written); 130 on Ctrl-C (one line; no partial output).
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -94,7 +95,7 @@ def _simulate(scenario: Path | None, out: Path, fmt: str, every: int, track: lis
     from usvgnc.api import prepare
     from usvgnc.errors import RunFault
     from usvgnc.experiments.single import check_out_dir, output_options
-    from usvgnc.runtime.log import check_log_file
+    from usvgnc.runtime.log import check_log_file, staged_simulation_log
 
     try:
         if scenario is None:
@@ -111,9 +112,12 @@ def _simulate(scenario: Path | None, out: Path, fmt: str, every: int, track: lis
             console.print(COMPILE_NOTE)
         with console.status("Simulating..."):
             run = setup.run()
-            run.save(out, format=fmt, every=every, track=track, force=force)
-            if mcap is not None:
-                run.save_mcap(mcap)
+            with contextlib.ExitStack() as both:  # the log and the directory, or neither
+                if mcap is not None:
+                    both.enter_context(staged_simulation_log(
+                        mcap, run.trajectory, run.scenario, run.path, source=run.source,
+                        origin=run.origin))
+                run.save(out, format=fmt, every=every, track=track, force=force)
     except RunFault as exc:
         _fail(str(exc), code=3)
     except USVError as exc:

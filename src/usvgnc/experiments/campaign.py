@@ -77,16 +77,16 @@ import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator
 
 import usvgnc
-from usvgnc._validation import first_error, one_line
+from usvgnc._validation import LAX, STRICT, first_error, one_line
 from usvgnc.errors import ConfigError, OutputError
 from usvgnc.experiments.engines import (
     CampaignRunError,
@@ -143,10 +143,11 @@ _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 class RandomSpec(BaseModel):
     """``[random]``: ``n`` samples, each key uniform in ``[low, high]``."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
     n: int = Field(ge=1, le=MAX_RUNS, description="number of random samples")
-    ranges: dict[str, tuple[float, float]] = Field(min_length=1)
+    ranges: Annotated[dict[str, Annotated[tuple[float, float], LAX]], LAX] = Field(
+        min_length=1, max_length=1000)
 
     @field_validator("ranges")
     @classmethod
@@ -161,13 +162,14 @@ class RandomSpec(BaseModel):
 class CampaignSpec(BaseModel):
     """A campaign file, validated (keys as written; see the module docstring)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
-    base: str = Field(description="base scenario file, relative to the campaign file")
-    description: str = ""
-    seed: int = Field(0, ge=0, description="campaign seed of the SeedSequence")
+    base: str = Field(min_length=1, max_length=4096,
+                      description="base scenario file, relative to the campaign file")
+    description: str = Field("", max_length=10_000)
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="campaign seed of the SeedSequence")
     replicates: int = Field(1, ge=1, le=MAX_RUNS, description="runs per sweep point")
-    grid: dict[str, list[Any]] = {}
+    grid: Annotated[dict[str, Annotated[list[Any], LAX]], LAX] = Field({}, max_length=1000)
     random: RandomSpec | None = None
 
     @field_validator("grid")
@@ -1084,6 +1086,9 @@ class CampaignResult:
     chunk_size: int
     computed: tuple[int, ...]
     """Indices of the chunks computed by this call (the others were on disk, verified)."""
+    faulted: tuple[int, ...] = ()
+    """Run ids of the runs that left physics (``fault_t_s`` set: their metrics are not to
+    be trusted)."""
 
 
 def run_campaign(
@@ -1189,7 +1194,15 @@ def run_campaign(
                     out_dir.rmdir()
         raise
     return CampaignResult(out_dir, runs_file, summary_file, tuple(plots), campaign.n_runs,
-                          store.n_chunks, store.chunk_size, tuple(computed))
+                          store.n_chunks, store.chunk_size, tuple(computed),
+                          _faulted_runs(table.to_pandas()))
+
+
+def _faulted_runs(df: pd.DataFrame) -> tuple[int, ...]:
+    """Run ids of the rows whose ``fault_t_s`` is set."""
+    if "fault_t_s" not in df.columns:
+        return ()
+    return tuple(int(i) for i in df.loc[df["fault_t_s"].notna(), "run_id"])
 
 
 # ------------------------------------------------------------------------ summary
@@ -1331,6 +1344,12 @@ def write_summary(out_dir: FsPath, campaign: Campaign, table: pa.Table,
     for key in campaign.random_keys:
         low, high = spec.random.ranges[key]
         lines.append(f"- random `{key}`: uniform in [{_fmt(low)}, {_fmt(high)}]")
+    faulted = _faulted_runs(df)
+    if faulted:
+        shown = ", ".join(str(i) for i in faulted[:10]) + (", ..." if len(faulted) > 10 else "")
+        lines.append(f"- **{_plural(len(faulted), 'run')} left physics** (a non-finite state "
+                     "or a speed beyond its bound, `fault_t_s` in runs.parquet): their "
+                     f"metrics are not to be trusted; run ids {shown}")
     lines += ["- all runs: [runs.parquet](runs.parquet)", "", "## All runs", "",
               "Missing values (e.g. a run that never converged) are left out of the "
               "statistics; `n` counts the others. `std` is the sample standard deviation.",

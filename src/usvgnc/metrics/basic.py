@@ -21,7 +21,13 @@ Definitions (``band`` defaults to :data:`CONVERGED_Y1_M`):
   ``distance_over_ground_m``: length of the vehicle's track, ``sum |p_k - p_(k-1)|``;
 - ``legs_started``; ``ended_following_s``: when the path-end action began (None if never);
 - ``nav_degraded_s``: time spent in the degraded-navigation safe action (no GPS fix for
-  longer than the timeout), ``nav_degraded_first_s`` its first instant (None if never).
+  longer than the timeout), ``nav_degraded_first_s`` its first instant (None if never);
+- ``fault_t_s``: the first instant the run left physics (None if never), as
+  :func:`usvgnc.sim.simulate.run_fault` judges a recorded run: a non-finite state, path
+  point or error (``x, y, psi, u, v, r, s, s', y1``), a ground speed beyond
+  :data:`~usvgnc.sim.simulate.RUN_BOUNDS`, or a path point faster than its bound plus its
+  gap closing ``|s1| / dt`` while it moves. The batch has no record to check afterwards,
+  so it flags a faulted run here; its other metrics are then not to be trusted.
 """
 
 from __future__ import annotations
@@ -45,8 +51,15 @@ from usvgnc.sim.kernel import (
     C_Y1,
     COLUMNS,
 )
+from usvgnc.sim.simulate import RUN_BOUNDS
 
 _C_S = COLUMNS.index("s")
+_C_S1 = COLUMNS.index("s1")
+_C_PSI = COLUMNS.index("psi")
+_C_V = COLUMNS.index("v")
+_C_R = COLUMNS.index("r")
+_GROUND_BOUND = RUN_BOUNDS.ground_speed_m_s
+_TARGET_BOUND = RUN_BOUNDS.target_speed_m_s
 
 __all__ = ["CONVERGED_Y1_M", "METRIC_KEYS", "RunAccumulator", "accumulate",
            "initial_accumulator", "metrics_from_accumulator", "metrics_records",
@@ -79,6 +92,7 @@ class RunAccumulator(NamedTuple):
     legs: float
     degraded_rows: int
     t_first_degraded: float
+    t_fault: float
 
 
 @kernel
@@ -86,7 +100,20 @@ def initial_accumulator():
     """Accumulator before the first record (a :class:`RunAccumulator`)."""
     nan = math.nan
     return RunAccumulator(0, nan, nan, True, nan, 0.0, True, nan, 0.0, 0.0, 0, 0.0, 0.0,
-                          0.0, 0.0, nan, nan, 0.0, 0, nan)
+                          0.0, 0.0, nan, nan, 0.0, 0, nan, nan)
+
+
+@kernel
+def _faulty(rec, following, dt):
+    """Whether a record has left physics (the module docstring's ``fault_t_s``)."""
+    total = (rec[C_X] + rec[C_Y] + rec[_C_PSI] + rec[C_U] + rec[_C_V] + rec[_C_R]
+             + rec[_C_S] + rec[C_S_DOT] + rec[C_Y1])
+    if not (total - total == 0.0):  # NaN or an infinity among them
+        return True
+    if rec[C_GROUND_SPEED] > _GROUND_BOUND:
+        return True
+    rate = _target_rate(rec[_C_S], rec[C_S_DOT])
+    return following and rate > _TARGET_BOUND + abs(rec[_C_S1]) / dt
 
 
 @kernel
@@ -146,11 +173,17 @@ def accumulate(a, rec, band):
     t_first_degraded = a.t_first_degraded
     if degraded and a.degraded_rows == 0:
         t_first_degraded = t
+    t_fault = a.t_fault
+    if t_fault != t_fault:  # none yet
+        dt = t - a.t_last if a.rows > 0 and t > a.t_last else math.inf
+        if _faulty(rec, following, dt):
+            t_fault = t
     return RunAccumulator(
         a.rows + 1, t_first, t, following, t_end_follow, max_abs, pending, t_conv,
         conv_max, conv_sum_sq, conv_rows, a.sum_u + rec[C_U],
         a.sum_ground_speed + rec[C_GROUND_SPEED], sum_abs_s_dot, distance, x, y,
         max(a.legs, rec[C_LEG]), a.degraded_rows + (1 if degraded else 0), t_first_degraded,
+        t_fault,
     )
 
 
@@ -166,6 +199,7 @@ METRIC_KEYS = (
     "max_abs_y1_after_convergence_m", "rms_y1_after_convergence_m", "mean_surge_m_s",
     "mean_ground_speed_m_s", "distance_along_path_m", "distance_over_ground_m",
     "legs_started", "ended_following_s", "nav_degraded_s", "nav_degraded_first_s",
+    "fault_t_s",
 )
 """Keys of a metrics record, in order."""
 
@@ -202,6 +236,7 @@ def metrics_table(acc_rows: np.ndarray, dts, band: float) -> dict[str, np.ndarra
         "ended_following_s": a["t_end_follow"].copy(),
         "nav_degraded_s": a["degraded_rows"] * dts,
         "nav_degraded_first_s": a["t_first_degraded"].copy(),
+        "fault_t_s": a["t_fault"].copy(),
     }
 
 

@@ -37,9 +37,9 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
-from usvgnc._validation import first_error, one_line
+from usvgnc._validation import STRICT, first_error, one_line
 from usvgnc.errors import ConfigError
 from usvgnc.sim.scenario import (
     ControlSection,
@@ -55,7 +55,7 @@ __all__ = ["RunConfig", "load_run_config", "parse_run_config"]
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT  # unknown keys, non-finite numbers and coerced strings refused
 
 
 class LinkSection(_Section):
@@ -77,7 +77,8 @@ class LinkSection(_Section):
 class RunMissionSection(_Section):
     """``[mission]``: where the mission comes from and what happens at its end."""
 
-    file: str | None = Field(None, description="mission or path file")
+    file: str | None = Field(None, min_length=1, max_length=4096,
+                             description="mission or path file")
     source: Literal["file", "vehicle"] | None = Field(
         None, description="file (default when file is set) or vehicle (download it)")
     turn_radius_m: float = Field(10.0, gt=0, le=1000, description="corner radius (m)")
@@ -86,7 +87,8 @@ class RunMissionSection(_Section):
     download_timeout_s: float = Field(10.0, gt=0, le=120,
                                       description="mission download time limit (s)")
     end: Literal["stop", "circle", "reverse", "loop"] = "stop"
-    legs: int = Field(1, ge=0, description="path traversals for reverse/loop (0: no limit)")
+    legs: int = Field(1, ge=0, le=100_000,
+                      description="path traversals for reverse/loop (0: no limit)")
     final: Literal["stop", "circle"] = Field("stop", description="after the last leg")
     circle_yaw_rate_deg_s: float = Field(6.0, ge=-30, le=30,
                                          description="safety manoeuvre yaw rate")
@@ -114,7 +116,7 @@ class RuntimeSection(_Section):
 
     rate_hz: float = Field(10.0, gt=0, le=200, description="guidance rate (Hz)")
     take_control: bool = Field(False, description="switch the autopilot to GUIDED at start")
-    duration_s: float | None = Field(None, gt=0, description="stop after this long (s), "
+    duration_s: float | None = Field(None, gt=0, le=1e7, description="stop after this long (s), "
                                      "counted from the first period")
     nav_timeout_s: float = Field(2.0, gt=0, le=60,
                                  description="no position for this long: failsafe (s)")
@@ -127,7 +129,8 @@ class RuntimeSection(_Section):
 class LogSection(_Section):
     """``[log]``: the MCAP log of the run."""
 
-    mcap: str | None = Field(None, description="log file (relative to the config's folder)")
+    mcap: str | None = Field(None, min_length=1, max_length=4096,
+                             description="log file (relative to the config's folder)")
 
 
 class NmeaSection(_Section):

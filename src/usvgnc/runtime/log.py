@@ -29,6 +29,7 @@ into the same topics at the guidance rate, :func:`write_simulation_log` writes t
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -54,7 +55,7 @@ from mcap.writer import CompressionType, Writer
 
 import usvgnc
 from usvgnc._toml import toml_document
-from usvgnc.errors import ConfigError
+from usvgnc.errors import ConfigError, OutputError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.geo.geodesy import ned_to_geodetic
 from usvgnc.paths.core import Path
@@ -74,6 +75,7 @@ __all__ = [
     "read_log",
     "scenario_toml",
     "simulation_messages",
+    "staged_simulation_log",
     "write_simulation_log",
 ]
 
@@ -828,22 +830,48 @@ def write_simulation_log(file: str | os.PathLike, trajectory: pd.DataFrame,
     The file is written under a temporary name next to it and renamed into place (its
     folder is created), so a failure never leaves half a log. ``start_unix_s`` defaults
     to now. Returns the file.
+
+    Raises
+    ------
+    ConfigError
+        ``file`` names a directory, or a folder of its path is a file.
+    OutputError
+        The file cannot be written (permission, space: one line naming it).
     """
+    with staged_simulation_log(file, trajectory, scenario, path, source=source,
+                               origin=origin, start_unix_s=start_unix_s) as out:
+        pass
+    return out
+
+
+@contextlib.contextmanager
+def staged_simulation_log(file: str | os.PathLike, trajectory: pd.DataFrame,
+                          scenario: Scenario, path: Path, *, source: str = "<scenario>",
+                          origin: tuple[float, float] | None = None,
+                          start_unix_s: float | None = None) -> Iterator[FsPath]:
+    """:func:`write_simulation_log` in two halves: the log is written under a temporary
+    name on entry, renamed into place when the body ends without an error and deleted
+    when it raises. ``usvgnc simulate --mcap`` publishes its output directory in the body,
+    so the command writes both or neither. Yields the final file name."""
     out = check_log_file(file)
-    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     start = time.time() if start_unix_s is None else float(start_unix_s)
     try:
-        with LogWriter(tmp, flush_s=None) as log:
-            for topic, msg, ns in simulation_messages(trajectory, scenario, path,
-                                                      source=source, origin=origin,
-                                                      start_unix_s=start):
-                log.write(topic, msg, ns)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with LogWriter(tmp, flush_s=None) as log:
+                for topic, msg, ns in simulation_messages(trajectory, scenario, path,
+                                                          source=source, origin=origin,
+                                                          start_unix_s=start):
+                    log.write(topic, msg, ns)
+        except OSError as exc:
+            reason = exc.strerror or str(exc) or type(exc).__name__
+            raise OutputError(f"{out}: cannot write the MCAP log ({reason}); nothing was "
+                              "written there") from None
+        yield out
         os.replace(tmp, out)
-    except BaseException:
+    finally:
         tmp.unlink(missing_ok=True)
-        raise
-    return out
 
 
 def config_value(config_toml: str, *keys: str) -> Any:

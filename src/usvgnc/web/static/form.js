@@ -9,15 +9,16 @@ const UNIT_SUFFIXES = [
 ];
 const UNIT_WORD = /^(m|s|m\/s|rad|rad\/s|deg|deg\/s|1\/s|1\/m|1\/\(m s\)|m\^2\/s|Hz|%)$/;
 
-/** The unit of a field, from its key suffix or its description ("1/s, gain"; "speed (m/s)"). */
+/** The unit of a field, from its key suffix or its description ("1/s, gain"; "speed (m/s)";
+ * "desired surge (m/s), up to 3": the first parenthesis that holds a unit). */
 export function unitOf(key, description) {
   const d = (description || "").trim();
   if (UNIT_WORD.test(d)) return d;
   const lead = /^([^\s,]+),\s/.exec(d);
   if (lead && UNIT_WORD.test(lead[1])) return lead[1];
-  const tail = /\(([^()]{1,14})\)\s*$/.exec(d);
-  if (tail && (UNIT_WORD.test(tail[1]) || /^[\w^/ ]+$/.test(tail[1]) && /\//.test(tail[1]))) {
-    return tail[1];
+  for (const group of d.matchAll(/\(([^()]{1,14})\)/g)) {
+    const inner = group[1];
+    if (UNIT_WORD.test(inner) || /^[\w^/ ]+$/.test(inner) && /\//.test(inner)) return inner;
   }
   for (const [suffix, unit] of UNIT_SUFFIXES) if (key.endsWith(suffix)) return unit;
   return "";
