@@ -201,7 +201,7 @@ CONSISTENCY = [
      "s.toml: path: the points span 300.0 km of path, more than the 200 km a polyline may "
      "have (it is sampled every 0.5 m)"),
     (on_line(speed={"u_min": 1.2}),
-     "s.toml: speed: Value error, u_min (1.2) must be < u_max (1.0)"),
+     "s.toml: speed: u_min (1.2) must be < u_max (1.0)"),
 ]
 
 
@@ -447,3 +447,23 @@ def test_every_number_of_every_section_has_a_documented_range():
             if not (kinds & {Ge, Gt} and kinds & {Le, Lt}):
                 unbounded.append(f"{model.__name__}.{name}")
     assert not unbounded, unbounded
+
+
+def test_a_check_across_sections_names_its_key_without_pydantic_words():
+    assert refused(on_line(simulation={"dt": 0.5})) == (
+        "s.toml: guidance.rate_hz: guidance.rate_hz = 10.0 must divide 1/simulation.dt = "
+        "2 Hz")
+    assert refused({"path": {"kind": "bell"}, "mission": {"kind": "line_inversion"}}) == (
+        "s.toml: mission.kind: mission.kind = 'line_inversion' needs path.kind = 'line'")
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX special files")
+@pytest.mark.parametrize(("file", "what"), [(".", "a directory"),
+                                            ("/dev/null", "a character device")])
+def test_a_path_file_that_is_no_regular_file_is_named_as_such(tmp_path, file, what):
+    sc = tmp_path / "s.toml"
+    sc.write_text(f'[path]\nkind = "file"\nfile = "{file}"\n')
+    res, lines, out = _simulate(tmp_path, sc)
+    assert res.exit_code == 2
+    assert len(lines) == 1 and lines[0].endswith(f": is {what}, not a regular file")
+    assert not out.exists()

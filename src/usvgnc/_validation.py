@@ -21,6 +21,7 @@ by :func:`nesting_depth` against :data:`MAX_NESTING`.
 from __future__ import annotations
 
 import os
+import re
 import stat
 from collections.abc import Mapping
 
@@ -41,6 +42,7 @@ __all__ = [
     "echo",
     "first_error",
     "nesting_depth",
+    "not_a_regular_file",
     "one_line",
     "read_text_file",
 ]
@@ -102,13 +104,12 @@ def echo(value) -> str:
     return text if len(text) <= ECHO_CHARS else text[:ECHO_CHARS - 3] + "..."
 
 
-def first_error(exc: ValidationError, prefix: tuple = (),
-                explain_value_errors: bool = False) -> tuple[dict, list[str], str]:
+def first_error(exc: ValidationError, prefix: tuple = ()) -> tuple[dict, list[str], str]:
     """``(error, key_parts, problem)`` of the first error of ``exc``.
 
-    ``prefix``: key parts above the validated model (e.g. ``("vehicle", "params")``);
-    ``explain_value_errors``: say a validator's own message rather than pydantic's
-    "Value error, ..." wrapping of it.
+    ``prefix``: key parts above the validated model (e.g. ``("vehicle", "params")``). A
+    validator's own message is said without pydantic's "Value error, " before it; one on
+    the whole model that starts with a dotted key is placed at that key.
     """
     err = exc.errors()[0]
     parts = [str(p) for p in (*prefix, *err["loc"])]
@@ -118,8 +119,11 @@ def first_error(exc: ValidationError, prefix: tuple = (),
         msg = "unknown key"
     elif kind == "missing":
         msg = "missing required key"
-    elif kind == "value_error" and explain_value_errors:
+    elif kind == "value_error":  # a validator of ours: its own words
         msg = str(err.get("ctx", {}).get("error", msg))
+        named = _LEADING_KEY.match(msg) if not err["loc"] else None
+        if named:  # a check across keys, on the whole model: name the key it starts with
+            parts = [*parts, *named.group(1).split(".")]
     elif kind == "finite_number":
         msg = f"must be a finite number (got {echo(err['input'])})"
     elif kind.startswith("usvgnc_"):
@@ -133,6 +137,8 @@ def first_error(exc: ValidationError, prefix: tuple = (),
     return err, parts, msg
 
 
+_LEADING_KEY = re.compile(r"^([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+)(?= |:|$)")
+"""A dotted key at the start of a model-level validator's message."""
 _TABLE_ERRORS = ("model_type", "model_attributes_type", "dict_type")
 _ARRAY_ERRORS = ("tuple_type", "list_type")
 
@@ -220,6 +226,16 @@ def read_text_file(file: str | os.PathLike, encoding: str = "utf-8",
         return data.decode(encoding)
     except UnicodeDecodeError as exc:
         raise UnreadableFileError(f"not a UTF-8 text file (byte {exc.start})") from None
+
+
+def not_a_regular_file(file: str | os.PathLike) -> str | None:
+    """What ``file`` is when it exists and is not a regular file ("a directory", "a FIFO
+    (named pipe)", ...), else None (a regular file, or nothing there). Never opens it."""
+    try:
+        mode = os.stat(file).st_mode
+    except (OSError, ValueError):
+        return None
+    return None if stat.S_ISREG(mode) else _kind(mode)
 
 
 def _kind(mode: int) -> str:

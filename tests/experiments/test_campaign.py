@@ -191,7 +191,7 @@ BAD = [
      "camp.toml: current.north: Input should be"),
     ("[grid]\n\"current.north\" = [0.1]\n[random]\nn = 2\n\"current.north\" = [-0.2, 0.2]\n",
      "camp.toml: random.current.north: also in [grid]"),
-    ("[grid]\n\"speed.u_min\" = [0.6, 1.2]\n", "camp.toml: speed: Value error, u_min (1.2)"),
+    ("[grid]\n\"speed.u_min\" = [0.6, 1.2]\n", "camp.toml: speed: u_min (1.2)"),
     ("[grid]\n\"path.kind\" = [\"bell\"]\n", "camp.toml: path.points: unknown key"),
     ("[grid]\n\"path.points\" = [[[0.0, 0.0], [0.0, 0.0]]]\n", "camp.toml: path:"),
 ]

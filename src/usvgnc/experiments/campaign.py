@@ -207,7 +207,7 @@ def _restructure(data: dict) -> dict:
 
 
 def _format_error(source: str, exc: ValidationError) -> str:
-    err, parts, msg = first_error(exc, explain_value_errors=True)
+    err, parts, msg = first_error(exc)
     if parts[:2] == ["random", "ranges"]:
         parts.pop(1)
     if parts[:1] == ["grid"] and len(parts) >= 2:

@@ -71,6 +71,7 @@ from usvgnc._validation import (
     clean,
     echo,
     nesting_depth,
+    not_a_regular_file,
     read_text_file,
 )
 from usvgnc.errors import PathError
@@ -129,6 +130,9 @@ def load_path_file(file_path: str | os.PathLike, origin=None, *, turn_radius_m: 
                ".gpx": _read_gpx, ".plan": _read_plan, ".waypoints": _read_wpl,
                ".txt": _read_wpl}
     if suffix not in readers:
+        what = not_a_regular_file(fp)
+        if what is not None:
+            raise PathError(f"{name}: is {what}, not a regular file")
         raise PathError(f"{name}: unknown path file type {echo(suffix)} "
                         f"(expected one of {', '.join(PATH_FILE_SUFFIXES)})")
     try:

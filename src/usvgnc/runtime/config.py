@@ -172,7 +172,7 @@ def parse_run_config(data: dict, source: str = "<run config>") -> RunConfig:
     try:
         cfg = RunConfig.model_validate(data)
     except ValidationError as exc:
-        _err, parts, msg = first_error(exc, explain_value_errors=True)
+        _err, parts, msg = first_error(exc)
         raise ConfigError(one_line(source, parts, msg)) from None
     try:
         cfg.vehicle.plant_params()

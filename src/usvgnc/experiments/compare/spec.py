@@ -98,7 +98,7 @@ def _restructure(data: Mapping) -> dict:
 
 def _format_error(source: str, exc: ValidationError, prefix: tuple = ()) -> str:
     """One line ``SOURCE: dotted.key: problem`` from the first pydantic error."""
-    err, parts, msg = first_error(exc, prefix, explain_value_errors=True)
+    err, parts, msg = first_error(exc, prefix)
     if parts[:1] == ["laws"] and len(parts) == 2 and err["type"] == "dict_type":
         msg = "needs a table of the law's parameters"
     return one_line(source, parts, msg)
