@@ -211,6 +211,7 @@ def test_bad_campaign_files_exit_2_with_one_line(tmp_path, body, expected):
 
 @pytest.mark.parametrize(("campaign", "base", "expected"), [
     ('base = "nope.toml"\n', BASE, "camp.toml: base: scenario file not found"),
+    ('base = "."\n', BASE, "is a directory, not a scenario file"),
     ("base = 'base.toml'\n[grid\n", BASE, "camp.toml: invalid TOML"),
     ('base = "base.toml"\n', BASE + "[guidance]\nk9 = 1\n", "base.toml: guidance.k9: unknown"),
     ('base = "base.toml"\n', "[path]\nkind = 'line'\n", "base.toml: path.points: missing"),

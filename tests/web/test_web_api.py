@@ -12,7 +12,6 @@ import warnings
 
 import numpy as np
 import pytest
-import typer
 from fastapi.routing import APIRoute, APIWebSocketRoute
 from starlette.exceptions import StarletteDeprecationWarning
 from typer.testing import CliRunner
@@ -20,7 +19,7 @@ from typer.testing import CliRunner
 import usvgnc
 from usvgnc.api import DEMO_SCENARIO
 from usvgnc.cli.main import app as cli_app
-from usvgnc.cli.serve import check_token, exposure_warning, is_loopback, page_url
+from usvgnc.cli.serve import exposure_warning, is_loopback, page_url, token_problem
 from usvgnc.experiments.outputs import COLUMN_INFO
 from usvgnc.guidance import LAWS
 from usvgnc.paths.builders import polyline
@@ -562,10 +561,9 @@ def test_other_addresses_warn_of_the_exposure(host):
 def test_page_url_and_tokens():
     assert page_url("127.0.0.1", 8000, "T" * 16) == f"http://127.0.0.1:8000/?token={'T' * 16}"
     assert page_url("::1", 8001, "abc").startswith("http://[::1]:8001/")
-    assert check_token("A-b_c.d~e0123456789") == "A-b_c.d~e0123456789"
+    assert token_problem("A-b_c.d~e0123456789") is None
     for bad in ("short", "has space in the token", "semi;colon;0123456789"):
-        with pytest.raises(typer.BadParameter):
-            check_token(bad)
+        assert token_problem(bad).startswith("must be at least 16 characters among")
 
 
 def serve_command(monkeypatch, *args):
@@ -604,6 +602,8 @@ def test_serve_on_all_interfaces_warns_on_stderr(monkeypatch):
 def test_serve_refuses_a_weak_token(monkeypatch):
     result, calls = serve_command(monkeypatch, "--token", "1234")
     assert result.exit_code == 2 and not calls
+    assert result.stderr.strip() == ("error: --token: must be at least 16 characters among "
+                                     "A-Z a-z 0-9 . _ ~ - (got 4 characters)")
 
 
 def test_serve_says_so_when_the_port_is_taken(monkeypatch):

@@ -18,8 +18,16 @@ import typer
 
 from usvgnc.cli._common import console, err_console, fail
 
-__all__ = ["MIN_TOKEN_CHARS", "UVICORN_WS", "check_token", "exposure_warning", "is_loopback",
-           "new_token", "page_url", "register"]
+__all__ = [
+    "MIN_TOKEN_CHARS",
+    "UVICORN_WS",
+    "exposure_warning",
+    "is_loopback",
+    "new_token",
+    "page_url",
+    "register",
+    "token_problem",
+]
 
 MIN_TOKEN_CHARS = 16
 """Shortest token ``--token`` accepts."""
@@ -51,14 +59,13 @@ def exposure_warning(host: str, port: int) -> str | None:
             "127.0.0.1 unless the network is yours")
 
 
-def check_token(token: str) -> str:
-    """``token`` if it can be one (URL-safe characters, at least :data:`MIN_TOKEN_CHARS`),
-    else ``typer.BadParameter``."""
+def token_problem(token: str) -> str | None:
+    """Why ``token`` cannot be a session token (URL-safe characters, at least
+    :data:`MIN_TOKEN_CHARS`), or None when it can."""
     if len(token) < MIN_TOKEN_CHARS or not _TOKEN.match(token):
-        raise typer.BadParameter(
-            f"must be at least {MIN_TOKEN_CHARS} characters among A-Z a-z 0-9 . _ ~ - "
-            f"(got {len(token)} characters)")
-    return token
+        return (f"must be at least {MIN_TOKEN_CHARS} characters among A-Z a-z 0-9 . _ ~ - "
+                f"(got {len(token)} characters)")
+    return None
 
 
 def new_token() -> str:
@@ -101,8 +108,7 @@ def register(app: typer.Typer) -> None:
         port: Annotated[int, typer.Option(help="TCP port.", min=1, max=65535)] = 8000,
         token: Annotated[str | None, typer.Option(
             help=f"Session token (at least {MIN_TOKEN_CHARS} URL-safe characters); default: "
-                 "a new random one, printed.", callback=lambda v: v if v is None
-            else check_token(v))] = None,
+                 "a new random one, printed.")] = None,
     ) -> None:
         """The web GUI: draw paths, simulate, supervise a live usvgnc run. Prints the URL
         with the session token; Ctrl-C stops it."""
@@ -112,6 +118,9 @@ def register(app: typer.Typer) -> None:
 
         from usvgnc.web.server import create_app
 
+        problem = None if token is None else token_problem(token)
+        if problem is not None:
+            fail(f"--token: {problem}")
         session_token = token or new_token()
         warning = exposure_warning(host, port)
         _check_bindable(host, port)

@@ -86,7 +86,7 @@ import pyarrow.parquet as pq
 from pydantic import BaseModel, Field, ValidationError, field_validator
 
 import usvgnc
-from usvgnc._validation import LAX, STRICT, first_error, one_line
+from usvgnc._validation import LAX, STRICT, first_error, not_a_regular_file, one_line
 from usvgnc.errors import ConfigError, OutputError
 from usvgnc.experiments.engines import (
     CampaignRunError,
@@ -513,6 +513,9 @@ def load_campaign(file: str | FsPath) -> Campaign:
     base_file = FsPath(spec.base)
     if not base_file.is_absolute():
         base_file = file.parent / base_file
+    what = not_a_regular_file(base_file)
+    if what is not None:
+        raise ConfigError(f"{file}: base: {base_file} is {what}, not a scenario file")
     if not base_file.is_file():
         raise ConfigError(f"{file}: base: scenario file not found ({base_file})")
     base = read_toml(base_file, "base scenario")
