@@ -99,9 +99,12 @@ def test_lyapunov_function_never_increases(x, y, psi, U, psi_a_deg, k1):
     # V' = -2 k1 V in continuous time; the sampled law adds O(dt^2) slack only.
     dV = np.diff(V)
     assert np.all(dV <= 1e-9 + 1e-6 * V[:-1]), dV.max()
-    # and it decays as exp(-2 k1 t): checked after 10 s (2000 steps)
-    # (1.5: O(dt) drift of the sampled law; a 10 % slower rate would miss by 4x or more)
-    assert V[2000] <= V[0] * math.exp(-2 * k1 * 10.0) * 1.5 + 1e-8
+    # and it decays as exp(-2 k1 t): checked after t = min(10 s, 4 / k1), while V is still
+    # well above the sampled law's floor (at k1 = 1, exp(-20) V0 would be ~1e-8: noise)
+    # (1.5: O(dt) drift of the sampled law; a 10 % slower rate misses by exp(0.2 k1 t),
+    # 2.2x from k1 = 0.4 on)
+    t = min(10.0, 4.0 / k1)
+    assert V[round(t / 0.005)] <= V[0] * math.exp(-2 * k1 * t) * 1.5 + 1e-10
 
 
 @pytest.mark.parametrize("start", [(0.0, 0.0), (3.0, -2.0)])
