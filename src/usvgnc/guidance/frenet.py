@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 from usvgnc._jit import kernel
 from usvgnc.geo.angles import wrap_angle
+from usvgnc.geo.planar import planar_norm
 from usvgnc.paths.core import path_point
 
 __all__ = ["U_COURSE_MIN", "FrenetErrors", "ahead", "course_over_ground", "frenet_errors",
@@ -57,7 +58,7 @@ def frenet_errors(nav, path, sigma, direction, hint):
     s1 = cf * dx + sf * dy
     y1 = -sf * dx + cf * dy
     # beta = chi - psi_f comes wrapped from one atan2 of the rotated ground velocity
-    U = math.hypot(nav.vx, nav.vy)
+    U = planar_norm(nav.vx, nav.vy)
     if U < U_COURSE_MIN:
         u_cos_beta = U * math.cos(nav.psi - psi_f)
         u_sin_beta = U * math.sin(nav.psi - psi_f)
@@ -72,7 +73,7 @@ def frenet_errors(nav, path, sigma, direction, hint):
 @kernel
 def course_over_ground(nav):
     """Course ``chi = atan2(y', x')`` (rad); the heading below ``U_COURSE_MIN``."""
-    if math.hypot(nav.vx, nav.vy) < U_COURSE_MIN:
+    if planar_norm(nav.vx, nav.vy) < U_COURSE_MIN:
         return nav.psi
     return math.atan2(nav.vy, nav.vx)
 

@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from usvgnc._jit import kernel, standalone_kernel
+from usvgnc.geo.planar import planar_norm
 from usvgnc.sim.kernel import (
     C_GROUND_SPEED,
     C_LEG,
@@ -112,7 +113,7 @@ def accumulate(a, rec, band):
     y = rec[C_Y]
     distance = a.distance
     if a.rows > 0:
-        distance += math.hypot(x - a.x_prev, y - a.y_prev)
+        distance += planar_norm(x - a.x_prev, y - a.y_prev)
     t_first = t if a.rows == 0 else a.t_first
     following = a.following and rec[C_MODE] == 0.0
     t_end_follow = a.t_end_follow

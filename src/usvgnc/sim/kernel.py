@@ -47,6 +47,7 @@ import numpy as np
 from usvgnc._jit import borrowing_kernel, kernel, standalone_kernel
 from usvgnc.control.contract import plant_control
 from usvgnc.geo.angles import wrap_angle
+from usvgnc.geo.planar import planar_norm
 from usvgnc.guidance.mission import guidance_step
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
 from usvgnc.navigation.step import navigation_step_in_place, own_nav_state
@@ -248,7 +249,7 @@ def after_navigation(sp, path, st, nav_state, nav, truth):
     chi = math.atan2(vy, vx)
     degraded_flag = 1.0 if degraded else 0.0
     record = (
-        st.step * sp.dt, veh.x, veh.y, veh.psi, veh.u, veh.v, veh.r, math.hypot(vx, vy), chi,
+        st.step * sp.dt, veh.x, veh.y, veh.psi, veh.u, veh.v, veh.r, planar_norm(vx, vy), chi,
         err.s, cf * dx + sf * dy, -sf * dx + cf * dy, wrap_angle(chi - err.psi_f), err.phi,
         u_ref, r_ref, n_col, delta_col,
         nav.x, nav.y, nav.psi, nav.u, nav.r, nav.current_n, nav.current_e,
