@@ -91,8 +91,11 @@ def test_bench_table_of_a_real_quick_run():
         if label.endswith("missed"):  # deadlines of the real-time loop: may be none
             assert int(value) >= 0 and unit == "deadlines", label
             continue
+        if label.strip() == "record and loop":  # what the parts leave: may be nothing
+            assert float(value) >= 0.0 and unit == "ns", label
+            continue
         assert float(value) > 0.0, label
-        assert unit in ("million steps/s", "x", "ns", "ms"), label
+        assert unit in ("million steps/s", "x", "ns", "ms", "vehicles"), label
     for rate in ("10hz", "100hz"):
         assert float(rows[f"loop {rate} guidance p50"][0]) <= float(
             rows[f"loop {rate} guidance p99"][0])

@@ -69,6 +69,18 @@ _BENCH_FIGURES = {
     "batch_all_cores_steps_per_s": ("batch, all threads", "the same batch on {threads}"),
     "batch_over_single": ("batch / single", "the all-threads batch over the single-vehicle "
                                             "simulator"),
+    "lane_width": ("lane width", "vehicles one compiled batch loop advances together"),
+    "step_ns": ("step", "one closed-loop step with ideal navigation (1-thread batch)"),
+    "step_navigation_ns": ("  ideal navigation", "the true state as the navigation "
+                           "solution"),
+    "step_guidance_ns": ("  guidance", "path query, guidance law, speed adaptation, "
+                         "path-end logic"),
+    "step_control_ns": ("  dynamic controllers", "the plant's surge and yaw-rate loops"),
+    "step_dynamics_ns": ("  actuators and dynamics", "actuator limits and the plant's RK4 "
+                         "step"),
+    "step_metrics_ns": ("  online metrics", "the run's metrics folded in"),
+    "step_rest_ns": ("  record and loop", "what the parts leave of the step: its record, "
+                     "its state passed on, the loop"),
     "path_length_ratio": ("path length ratio", "cost of a step on a 1,000,000-point path "
                           "over a 100-point path (1: independent of the path's length)"),
     "per_step_100_point_path_ns": ("step, 100-point path", "one step of the single "
@@ -101,6 +113,8 @@ BENCH_NOTE = ("Throughput of the whole closed loop (path query, guidance, speed 
 
 
 def _bench_value(key: str, value: float) -> tuple[str, str]:
+    if key == "lane_width":
+        return f"{value}", "vehicles"
     if key.endswith("steps_per_s"):
         return f"{value / 1e6:.2f}", "million steps/s"
     if key.endswith("_ns"):

@@ -54,8 +54,15 @@ from usvgnc.sim.kernel import (
 from usvgnc.sim.scenario import Scenario, build_path
 from usvgnc.sim.simulate import build_sim, n_rows, path_arrays_for
 
-__all__ = ["BatchGroup", "BatchInput", "accumulate_batch", "batch_metrics", "build_batch",
-           "record_batch", "run_batch", "run_built_batch"]
+__all__ = ["LANE_WIDTH", "BatchGroup", "BatchInput", "accumulate_batch", "batch_metrics",
+           "build_batch", "record_batch", "run_batch", "run_built_batch"]
+
+LANE_WIDTH = 1
+"""Vehicles a compiled loop advances together: one. A loop that steps several vehicles in
+lock-step (structure of arrays, a lane per vehicle) was measured at no gain: a step's cost
+is its scalar libm calls (sin, cos, atan2, tanh), which this numba/llvmlite build cannot
+vectorise (no SVML; LLVM's ``-vector-library`` is not honoured), and the out-of-order core
+already overlaps consecutive steps of one vehicle (``benchmarks/README.md``)."""
 
 
 @borrowing_kernel

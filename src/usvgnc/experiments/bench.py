@@ -4,7 +4,13 @@ Every figure is vehicle-steps per second of the full closed loop: path query, gu
 speed adaptation, dynamic controllers and RK4 dynamics, with ideal navigation; the paper's
 law on Charlie, and by law (on Charlie) and by plant (with the paper's law). The same mix
 with EKF navigation (simulated GPS, compass and gyro, the filter in the loop) is timed
-too, with the cost of one step split into its parts (:func:`ekf_breakdown`).
+too, with the cost of one step split into its parts (:func:`ekf_breakdown`); so is an
+ideal-navigation step (:func:`step_breakdown`).
+
+The batch advances one vehicle per lane (``lane_width`` 1): interleaving several vehicles
+in one loop, as lanes for vector units would, was measured at no gain here (the step's
+cost is its scalar libm calls, which this build of numba cannot vectorise; see
+``benchmarks/README.md``).
 """
 
 from __future__ import annotations
@@ -15,9 +21,12 @@ import time
 import numba
 import numpy as np
 
-from usvgnc._jit import borrowing_kernel, standalone_kernel
-from usvgnc.experiments.batch import build_batch, run_built_batch
+from usvgnc._jit import borrowing_kernel, kernel, standalone_kernel
+from usvgnc.control.contract import plant_control
+from usvgnc.experiments.batch import LANE_WIDTH, build_batch, run_built_batch
 from usvgnc.guidance import LAWS
+from usvgnc.guidance.mission import guidance_step
+from usvgnc.metrics.basic import CONVERGED_Y1_M, accumulate, initial_accumulator
 from usvgnc.navigation.ekf import (
     ICE,
     ICN,
@@ -32,13 +41,14 @@ from usvgnc.navigation.ekf import (
 )
 from usvgnc.navigation.step import navigation_step_in_place, own_nav_state
 from usvgnc.paths.core import Path
-from usvgnc.sim.kernel import COLUMNS, allocate_record, run_closed_loop
+from usvgnc.sim.kernel import COLUMNS, allocate_record, ideal_navigation, run_closed_loop
 from usvgnc.sim.scenario import parse_scenario
 from usvgnc.sim.simulate import build_sim, path_arrays_for
 from usvgnc.vehicles import PLANTS
 from usvgnc.vehicles.charlie import VehicleState
+from usvgnc.vehicles.plant import plant_actuate, plant_step
 
-__all__ = ["batch_steps_per_s", "ekf_breakdown", "run_benchmarks"]
+__all__ = ["batch_steps_per_s", "ekf_breakdown", "run_benchmarks", "step_breakdown"]
 
 _DURATION_S = 300.0
 _DT = 0.1
@@ -214,6 +224,117 @@ def ekf_breakdown(repeats: int = 3, n_calls: int = 200_000) -> dict:
     return result
 
 
+_TRUTH = ("x", "y", "psi", "u", "v", "r", "delta", "n")
+"""Columns of a recorded Charlie trajectory that rebuild its :class:`VehicleState`."""
+
+
+@kernel
+def _vehicle(truth, k):
+    return VehicleState(truth[k, 0], truth[k, 1], truth[k, 2], truth[k, 3], truth[k, 4],
+                        truth[k, 5], truth[k, 6], truth[k, 7])
+
+
+@borrowing_kernel
+def _navigation_part(sp, truth, reps):
+    """:func:`~usvgnc.sim.kernel.ideal_navigation` of every recorded state."""
+    acc = 0.0
+    for _ in range(reps):
+        for k in range(truth.shape[0]):
+            acc += ideal_navigation(_vehicle(truth, k), sp.current_n, sp.current_e).vx
+    return acc
+
+
+@borrowing_kernel
+def _guidance_part(sp, path, gui, truth, reps):
+    """Navigation then the guidance step (path query, law, speed policy, path-end logic)
+    on every recorded state, the guidance state carried along."""
+    acc = 0.0
+    period = sp.dt * sp.guidance_every
+    for _ in range(reps):
+        g = gui
+        for k in range(truth.shape[0]):
+            nav = ideal_navigation(_vehicle(truth, k), sp.current_n, sp.current_e)
+            g, u_ref, r_ref, err = guidance_step(sp.law, sp.speed, sp.mission, g, nav, path,
+                                                 period)
+            acc += u_ref + r_ref + err.y1
+    return acc
+
+
+@borrowing_kernel
+def _control_part(sp, truth, refs, reps):
+    """The plant's dynamic controllers on the recorded references and states."""
+    acc = 0.0
+    for _ in range(reps):
+        iu = 0.0
+        ir = 0.0
+        for k in range(truth.shape[0]):
+            veh = _vehicle(truth, k)
+            a, b, iu, ir, r_cmd = plant_control(sp.control, refs[k, 0], refs[k, 1], veh.u,
+                                                veh.r, veh, iu, ir, sp.dt)
+            acc += a + b + r_cmd
+    return acc
+
+
+@borrowing_kernel
+def _dynamics_part(sp, truth, reps):
+    """Actuators and the plant's integration over ``dt`` from every recorded state."""
+    acc = 0.0
+    for _ in range(reps):
+        for k in range(truth.shape[0]):
+            veh = _vehicle(truth, k)
+            veh = plant_actuate(sp.vehicle, veh, veh.n, veh.delta, sp.dt)
+            acc += plant_step(sp.vehicle, veh, sp.current_n, sp.current_e, sp.dt).x
+    return acc
+
+
+@borrowing_kernel
+def _metrics_part(records, band, reps):
+    """:func:`~usvgnc.metrics.basic.accumulate` over the recorded rows."""
+    acc = 0.0
+    for _ in range(reps):
+        a = initial_accumulator()
+        for k in range(records.shape[0]):
+            a = accumulate(a, records[k], band)
+        acc += a.distance
+    return acc
+
+
+def step_breakdown(repeats: int = 3, reps: int = 20) -> dict:
+    """Cost of the parts of an ideal-navigation step, ns, one thread (best of ``repeats``).
+
+    Each part runs alone, as compiled in the closed loop, over the states of a recorded
+    run of the bench mix (the paper's law on Charlie, speed adaptation on):
+    ``navigation_ns`` (the true state as a navigation solution), ``guidance_ns`` (path
+    query, law, speed policy, path-end logic), ``control_ns`` (the dynamic controllers),
+    ``dynamics_ns`` (actuators and the RK4 step), ``metrics_ns`` (the online metrics).
+    The step's own cost is the 1-thread batch's; what the parts leave of it (the record,
+    the state passed on, the loop) is the caller's to compute (:func:`run_benchmarks`
+    reports 0 when the parts, timed alone, add up to more: in the loop they overlap).
+    """
+    sc = _scenario(1)
+    sp, path, st, noise = build_sim(sc)
+    arrays = path_arrays_for(sc, path)
+    out = allocate_record(round(_DURATION_S / _DT) + 1)
+    run_closed_loop(sp, arrays, noise, st, out)
+    truth = np.ascontiguousarray(out[:, [COLUMNS.index(c) for c in _TRUTH]])
+    refs = np.ascontiguousarray(out[:, [COLUMNS.index("u_ref"), COLUMNS.index("r_ref")]])
+    band = CONVERGED_Y1_M
+    parts = {
+        "navigation": lambda n: _navigation_part(sp, truth, n),
+        "guidance": lambda n: _guidance_part(sp, arrays, st.gui, truth, n),
+        "control": lambda n: _control_part(sp, truth, refs, n),
+        "dynamics": lambda n: _dynamics_part(sp, truth, n),
+        "metrics": lambda n: _metrics_part(out, band, n),
+    }
+    result = {}
+    for name, fn in parts.items():
+        fn(1)  # compile / warm
+        result[f"{name}_ns"] = 1e9 * _best_of(lambda fn=fn: fn(reps), repeats) / (
+            reps * out.shape[0])
+    result["guidance_ns"] -= result["navigation_ns"]  # its loop navigates too
+    return result
+
+
 def run_benchmarks(n_batch: int = 10_000, quick: bool = False, laws=None,
                    plants=None) -> dict:
     """All throughput figures of SPEC 3.4 as one JSON-ready dict (``laws``, ``plants``:
@@ -228,6 +349,8 @@ def run_benchmarks(n_batch: int = 10_000, quick: bool = False, laws=None,
     ekf_one = batch_steps_per_s(n_batch, 1, repeats, ekf=True)
     ekf_all = batch_steps_per_s(n_batch, cores, repeats, ekf=True)
     parts = ekf_breakdown(repeats, 20_000 if quick else 200_000)
+    step = step_breakdown(repeats, 5 if quick else 20)
+    step_ns = 1e9 / one
     return {
         "single_steps_per_s": single,
         "batch_1thread_steps_per_s": one,
@@ -235,6 +358,14 @@ def run_benchmarks(n_batch: int = 10_000, quick: bool = False, laws=None,
         "batch_vehicles": n_batch,
         "threads": cores,
         "batch_over_single": allc / single,
+        "lane_width": LANE_WIDTH,
+        "step_ns": step_ns,
+        "step_navigation_ns": step["navigation_ns"],
+        "step_guidance_ns": step["guidance_ns"],
+        "step_control_ns": step["control_ns"],
+        "step_dynamics_ns": step["dynamics_ns"],
+        "step_metrics_ns": step["metrics_ns"],
+        "step_rest_ns": max(step_ns - sum(step.values()), 0.0),
         "path_length_ratio": lengths["path_length_ratio"],
         "per_step_100_point_path_ns": lengths["per_step_100_s"] * 1e9,
         "per_step_1e6_point_path_ns": lengths["per_step_1e6_s"] * 1e9,
