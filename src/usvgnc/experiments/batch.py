@@ -58,11 +58,12 @@ __all__ = ["LANE_WIDTH", "BatchGroup", "BatchInput", "accumulate_batch", "batch_
            "build_batch", "record_batch", "run_batch", "run_built_batch"]
 
 LANE_WIDTH = 1
-"""Vehicles a compiled loop advances together: one. A loop that steps several vehicles in
-lock-step (structure of arrays, a lane per vehicle) was measured at no gain: a step's cost
-is its scalar libm calls (sin, cos, atan2, tanh), which this numba/llvmlite build cannot
-vectorise (no SVML; LLVM's ``-vector-library`` is not honoured), and the out-of-order core
-already overlaps consecutive steps of one vehicle (``benchmarks/README.md``)."""
+"""Vehicles a compiled loop advances together: one. Most of a step is its chain of scalar
+libm calls (sin, cos, atan2, tanh), which this numba/llvmlite build cannot vectorise (no
+SVML in llvmlite's LLVM; its ``-vector-library`` option is not honoured), and stepping
+several vehicles in lock-step through the scalar kernels (a lane each, their records in
+rows) measured no faster than this loop (``benchmarks/lane_probe.py``,
+``benchmarks/README.md``)."""
 
 
 @borrowing_kernel

@@ -7,10 +7,8 @@ with EKF navigation (simulated GPS, compass and gyro, the filter in the loop) is
 too, with the cost of one step split into its parts (:func:`ekf_breakdown`); so is an
 ideal-navigation step (:func:`step_breakdown`).
 
-The batch advances one vehicle per lane (``lane_width`` 1): interleaving several vehicles
-in one loop, as lanes for vector units would, was measured at no gain here (the step's
-cost is its scalar libm calls, which this build of numba cannot vectorise; see
-``benchmarks/README.md``).
+``lane_width`` is :data:`usvgnc.experiments.batch.LANE_WIDTH`, the vehicles one batch loop
+advances together (one: see there and ``benchmarks/README.md`` for why).
 """
 
 from __future__ import annotations
