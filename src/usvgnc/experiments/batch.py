@@ -54,8 +54,16 @@ from usvgnc.sim.kernel import (
 from usvgnc.sim.scenario import Scenario, build_path
 from usvgnc.sim.simulate import build_sim, n_rows, path_arrays_for
 
-__all__ = ["BatchGroup", "BatchInput", "accumulate_batch", "batch_metrics", "build_batch",
-           "record_batch", "run_batch", "run_built_batch"]
+__all__ = ["LANE_WIDTH", "BatchGroup", "BatchInput", "accumulate_batch", "batch_metrics",
+           "build_batch", "record_batch", "run_batch", "run_built_batch"]
+
+LANE_WIDTH = 1
+"""Vehicles a compiled loop advances together: one. Most of a step is its chain of scalar
+libm calls (sin, cos, atan2, tanh), which this numba/llvmlite build cannot vectorise (no
+SVML in llvmlite's LLVM; its ``-vector-library`` option is not honoured), and stepping
+several vehicles in lock-step through the scalar kernels (a lane each, their records in
+rows) measured no faster than this loop (``benchmarks/lane_probe.py``,
+``benchmarks/README.md``)."""
 
 
 @borrowing_kernel
