@@ -4,11 +4,13 @@ State (NED, SI), ``X = [x, y, psi, u_r, r, c_n, c_e]``: position north/east (m),
 (rad, wrapped to (-pi, pi]), surge relative to the water (m/s), yaw rate (rad/s) and the
 sea current north/east (m/s).
 
-Process model (paper eqs. 1, 5, 6 with the sway neglected, as in the practical model),
-driven by the propeller rate ``n`` and rudder angle ``delta`` that were applied::
+Process model (paper eqs. 1, 5, 6), driven by the propeller rate ``n`` and rudder angle
+``delta`` that were applied, with the vehicle's steady leeway ``v_r = -k_v u_r r`` (the
+first-order sway model of :mod:`usvgnc.vehicles.charlie` at equilibrium; ``k_v = 0``, the
+practical model's neglected sway, unless the plant's leeway model is on)::
 
-    x'   = u_r cos psi + c_n
-    y'   = u_r sin psi + c_e
+    x'   = u_r cos psi - v_r sin psi + c_n,   v_r = -k_v u_r r
+    y'   = u_r sin psi + v_r cos psi + c_e
     psi' = r
     m_u u_r' = k_u u_r + k_uu u_r^2 + k_nndd n^2 delta^2 + n^2       (eq. 5)
     I_r r'   = k_r r + k_rr r|r| + k_n n^2 + n^2 delta               (eq. 6; or r' = 0)
@@ -32,9 +34,9 @@ Van Loan series of the process noise::
 
 Measurements (all linear but the latency-compensated GPS):
 
-- GPS ``z = p(t - tau) ~ [x - tau vx, y - tau vy]`` with ``vx = u_r cos psi + c_n``,
-  ``vy = u_r sin psi + c_e``: a fix of age ``tau`` is compared with the position
-  extrapolated back along the estimated ground velocity (first order in ``tau``), with
+- GPS ``z = p(t - tau) ~ [x - tau vx, y - tau vy]`` with ``vx = u_r cos psi - v_r sin psi
+  + c_n``, ``vy = u_r sin psi + v_r cos psi + c_e``: a fix of age ``tau`` is compared with
+  the position extrapolated back along the estimated ground velocity (first order in ``tau``), with
   the matching Jacobian; ``tau = 0`` gives ``H = [I_2 0]``.
 - compass ``z = psi`` with the residual WRAPPED to (-pi, pi];
 - gyro ``z = r``.
@@ -142,6 +144,7 @@ __all__ = [
     "ekf_predict",
     "ekf_predict_compact",
     "ekf_solution",
+    "ekf_solution_leeway",
     "ekf_update_compass",
     "ekf_update_compass_compact",
     "ekf_update_gps",
@@ -213,6 +216,8 @@ class EkfParams(NamedTuple):
         Prior standard deviations (m, rad, m/s, rad/s, m/s).
     max_predict_dt : float, s, > 0
         Longest single prediction step; longer gaps are split.
+    k_v : float, s, >= 0
+        Leeway gain of the process model (``v_r = -k_v u_r r``); 0: sway neglected.
     """
 
     model: object
@@ -237,6 +242,7 @@ class EkfParams(NamedTuple):
     p0_r: float
     p0_current: float
     max_predict_dt: float
+    k_v: float = 0.0
 
 
 class EkfState(NamedTuple):
@@ -466,8 +472,9 @@ def _derivatives_into(p, xs, c, s, n, delta, f):
     """``f`` <- ``f(X, n, delta)`` of the module doc, with ``c, s = cos, sin psi``."""
     u = xs[IU]
     r = xs[IR]
-    f[IX] = u * c + xs[ICN]
-    f[IY] = u * s + xs[ICE]
+    w = p.k_v * u * r  # = -v_r, the leeway
+    f[IX] = (u * c + w * s) + xs[ICN]
+    f[IY] = (u * s - w * c) + xs[ICE]
     f[IPSI] = r
     f[IU] = surge_acceleration(p.model, u, n, delta)
     f[IR] = yaw_acceleration(p.model, r, n, delta) if p.yaw_model else 0.0
@@ -477,16 +484,21 @@ def _derivatives_into(p, xs, c, s, n, delta, f):
 
 @kernel
 def _jacobian_into(p, xs, c, s, A):
-    """``A`` <- ``df/dX`` at ``X`` (9 non-zero entries), ``c, s = cos, sin psi``."""
+    """``A`` <- ``df/dX`` at ``X`` (9 non-zero entries, 11 with leeway), ``c, s = cos, sin
+    psi``."""
     u = xs[IU]
+    kr = p.k_v * xs[IR]
+    ku = p.k_v * u
     for i in range(NX):
         for j in range(NX):
             A[i, j] = 0.0
-    A[IX, IPSI] = -u * s
-    A[IX, IU] = c
+    A[IX, IPSI] = -u * s + ku * xs[IR] * c
+    A[IX, IU] = c + kr * s
+    A[IX, IR] = ku * s
     A[IX, ICN] = 1.0
-    A[IY, IPSI] = u * c
-    A[IY, IU] = s
+    A[IY, IPSI] = u * c + ku * xs[IR] * s
+    A[IY, IU] = s - kr * c
+    A[IY, IR] = -ku * c
     A[IY, ICE] = 1.0
     A[IPSI, IR] = 1.0
     A[IU, IU] = surge_acceleration_du(p.model, u)
@@ -582,22 +594,27 @@ def _predict_once_into(p, xs, P, n, delta, h):
     u = xs[IU]
     c = math.cos(psi)
     s = math.sin(psi)
-    a02 = -u * s
-    a03 = c
-    a12 = u * c
-    a13 = s
+    # the leeway terms (zero without it: adding them then changes no sum)
+    kr = p.k_v * xs[IR]
+    ku = p.k_v * u
+    a02 = -u * s + ku * xs[IR] * c
+    a03 = c + kr * s
+    a04 = ku * s
+    a12 = u * c + ku * xs[IR] * s
+    a13 = s - kr * c
+    a14 = -ku * c
     du = surge_acceleration_du(p.model, u)
     dr = yaw_acceleration_dr(p.model, xs[IR]) if p.yaw_model else 0.0
-    # Phi; A^2 is non-zero at (0, 3) a03 du, (0, 4) a02, (1, 3) a13 du, (1, 4) a12,
-    # (2, 4) dr, (3, 3) du^2, (4, 4) dr^2
+    # Phi; A^2 is non-zero at (0, 3) a03 du, (0, 4) a02 + a04 dr, (1, 3) a13 du,
+    # (1, 4) a12 + a14 dr, (2, 4) dr, (3, 3) du^2, (4, 4) dr^2
     c2 = 0.5 * h * h
     f02 = h * a02
     f03 = h * a03 + c2 * (a03 * du)
-    f04 = c2 * a02
+    f04 = h * a04 + c2 * (a02 + a04 * dr)
     f05 = h
     f12 = h * a12
     f13 = h * a13 + c2 * (a13 * du)
-    f14 = c2 * a12
+    f14 = h * a14 + c2 * (a12 + a14 * dr)
     f16 = h
     f24 = h + c2 * dr
     f33 = (1.0 + h * du) + c2 * (du * du)
@@ -608,8 +625,10 @@ def _predict_once_into(p, xs, P, n, delta, h):
     q_r = p.q_r
     aq02 = a02 * p.q_psi
     aq03 = a03 * p.q_u
+    aq04 = a04 * q_r
     aq12 = a12 * p.q_psi
     aq13 = a13 * p.q_u
+    aq14 = a14 * q_r
     aq33 = du * p.q_u
     aq44 = dr * q_r
     h2 = 0.5 * h * h
@@ -618,23 +637,27 @@ def _predict_once_into(p, xs, P, n, delta, h):
     for i in range(NX):
         for j in range(NX):
             Qd[i, j] = 0.0
-    Qd[0, 0] = ((aq02 * a02 + aq03 * a03) + q_cur) * h3 + q_pos * h
-    Qd[0, 1] = (aq02 * a12 + aq03 * a13) * h3
-    Qd[0, 2] = aq02 * h2
+    Qd[0, 0] = (((aq02 * a02 + aq03 * a03) + aq04 * a04) + q_cur) * h3 + q_pos * h
+    Qd[0, 1] = ((aq02 * a12 + aq03 * a13) + aq04 * a14) * h3
+    Qd[0, 2] = aq02 * h2 + aq04 * h3
     Qd[0, 3] = aq03 * h2 + (aq03 * du) * h3
+    Qd[0, 4] = aq04 * h2 + (aq04 * dr) * h3
     Qd[0, 5] = q_cur * h2
-    Qd[1, 0] = (aq12 * a02 + aq13 * a03) * h3
-    Qd[1, 1] = ((aq12 * a12 + aq13 * a13) + q_cur) * h3 + q_pos * h
-    Qd[1, 2] = aq12 * h2
+    Qd[1, 0] = ((aq12 * a02 + aq13 * a03) + aq14 * a04) * h3
+    Qd[1, 1] = (((aq12 * a12 + aq13 * a13) + aq14 * a14) + q_cur) * h3 + q_pos * h
+    Qd[1, 2] = aq12 * h2 + aq14 * h3
     Qd[1, 3] = aq13 * h2 + (aq13 * du) * h3
+    Qd[1, 4] = aq14 * h2 + (aq14 * dr) * h3
     Qd[1, 6] = q_cur * h2
-    Qd[2, 0] = aq02 * h2
-    Qd[2, 1] = aq12 * h2
+    Qd[2, 0] = aq02 * h2 + aq04 * h3
+    Qd[2, 1] = aq12 * h2 + aq14 * h3
     Qd[2, 2] = q_r * h3 + p.q_psi * h
     Qd[2, 4] = q_r * h2 + (q_r * dr) * h3
     Qd[3, 0] = aq03 * h2 + (aq33 * a03) * h3
     Qd[3, 1] = aq13 * h2 + (aq33 * a13) * h3
     Qd[3, 3] = (aq33 + aq33) * h2 + (aq33 * du) * h3 + p.q_u * h
+    Qd[4, 0] = aq04 * h2 + (aq04 * dr) * h3
+    Qd[4, 1] = aq14 * h2 + (aq14 * dr) * h3
     Qd[4, 2] = q_r * h2 + aq44 * h3
     Qd[4, 4] = (aq44 + aq44) * h2 + (aq44 * dr) * h3 + q_r * h
     Qd[5, 0] = q_cur * h2
@@ -826,14 +849,19 @@ def _gps_model_into(p, xs, H):
     hx = xs[IX]
     hy = xs[IY]
     if tau > 0.0:
-        hx -= tau * (u * c + xs[ICN])
-        hy -= tau * (u * s + xs[ICE])
-        H[0, IPSI] = tau * u * s
-        H[0, IU] = -tau * c
+        r = xs[IR]
+        w = p.k_v * u * r  # the leeway -v_r
+        hx -= tau * ((u * c + w * s) + xs[ICN])
+        hy -= tau * ((u * s - w * c) + xs[ICE])
+        H[0, IPSI] = -tau * (-u * s + w * c)
+        H[0, IU] = -tau * (c + p.k_v * r * s)
         H[0, ICN] = -tau
-        H[1, IPSI] = -tau * u * c
-        H[1, IU] = -tau * s
+        H[1, IPSI] = -tau * (u * c + w * s)
+        H[1, IU] = -tau * (s - p.k_v * r * c)
         H[1, ICE] = -tau
+        if p.k_v != 0.0:
+            H[0, IR] = -tau * p.k_v * u * s
+            H[1, IR] = tau * p.k_v * u * c
     return hx, hy
 
 
@@ -849,8 +877,11 @@ def _gps_model(p, xs):
 def _gps_reset_into(p, xs, P, zx, zy):
     """Position from a fix (extrapolated forward by the latency), uncorrelated."""
     tau = p.gps_latency_s
-    xs[IX] = zx + tau * (xs[IU] * math.cos(xs[IPSI]) + xs[ICN])
-    xs[IY] = zy + tau * (xs[IU] * math.sin(xs[IPSI]) + xs[ICE])
+    c = math.cos(xs[IPSI])
+    s = math.sin(xs[IPSI])
+    w = p.k_v * xs[IU] * xs[IR]
+    xs[IX] = zx + tau * ((xs[IU] * c + w * s) + xs[ICN])
+    xs[IY] = zy + tau * ((xs[IU] * s - w * c) + xs[ICE])
     var = p.sigma_gps * p.sigma_gps
     _reset_block_into(P, IX, var)
     _reset_block_into(P, IY, var)
@@ -1042,17 +1073,27 @@ def ekf_solution(st):
     """The estimate (of either state record) as a
     :class:`~usvgnc.guidance.types.NavSolution` (ground velocity ``vx = u cos psi + c_n``,
     ``vy = u sin psi + c_e``)."""
-    return _solution(st)
+    return _solution(st, 0.0)
+
+
+@standalone_kernel
+def ekf_solution_leeway(p, st):
+    """:func:`ekf_solution` with the filter's leeway ``v_r = -k_v u r`` in the ground
+    velocity (``p``: the :class:`EkfParams`)."""
+    return _solution(st, p.k_v)
 
 
 @kernel
-def _solution(st):
-    """:func:`ekf_solution`, inlined."""
+def _solution(st, k_v):
+    """:func:`ekf_solution`, inlined; ``k_v`` the leeway gain (0: none)."""
     xs = st.xhat
     psi = xs[IPSI]
     u = xs[IU]
-    vx = u * math.cos(psi) + xs[ICN]
-    vy = u * math.sin(psi) + xs[ICE]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    w = k_v * u * xs[IR]
+    vx = (u * c + w * s) + xs[ICN]
+    vy = (u * s - w * c) + xs[ICE]
     return NavSolution(xs[IX], xs[IY], psi, u, xs[IR], vx, vy, xs[ICN], xs[ICE])
 
 
@@ -1074,7 +1115,7 @@ def chi2_gate(prob: float, dof: int) -> float:
 _POSITIVE = ("sigma_gps", "sigma_compass", "sigma_gyro", "gate_gps",
              "gate_compass", "gate_gyro", "p0_pos", "p0_psi", "p0_u", "p0_r", "p0_current",
              "max_predict_dt")
-_NONNEG = ("q_pos", "q_psi", "q_u", "q_r", "q_current", "gps_latency_s")
+_NONNEG = ("q_pos", "q_psi", "q_u", "q_r", "q_current", "gps_latency_s", "k_v")
 
 
 def check_ekf_params(p: EkfParams) -> EkfParams:
@@ -1132,6 +1173,7 @@ def ekf_params_from_vehicle(
     p0_current: float = 0.5,
     max_predict_dt: float = 0.1,
     gps_latency_s: float | None = None,
+    leeway: bool = True,
 ) -> EkfParams:
     """Filter parameters with the model of ``vp`` and the noise of ``sensors``.
 
@@ -1157,6 +1199,9 @@ def ekf_params_from_vehicle(
         Longest single prediction step.
     gps_latency_s : float or None, s
         Latency the filter compensates; default ``sensors.gps_latency_s``.
+    leeway : bool
+        Model the vehicle's leeway (``k_v = vp.k_v``) when its sway model is on (a plant
+        with a ``sway`` flag and a ``k_v`` gain); ``False``: neglect sway.
 
     Returns
     -------
@@ -1176,6 +1221,8 @@ def ekf_params_from_vehicle(
         gate_gyro=chi2_gate(gate_prob, 1), max_gps_rejects=max_gps_rejects,
         max_compass_rejects=max_compass_rejects, p0_pos=p0_pos, p0_psi=p0_psi, p0_u=p0_u,
         p0_r=p0_r, p0_current=p0_current, max_predict_dt=max_predict_dt,
+        k_v=float(vp.k_v) if leeway and getattr(vp, "sway", False) is True
+        and hasattr(vp, "k_v") else 0.0,
     ))
 
 
@@ -1266,7 +1313,7 @@ class ExtendedKalmanFilter:
     @property
     def solution(self) -> NavSolution:
         """The estimate as a navigation solution."""
-        return ekf_solution(self.state)
+        return ekf_solution_leeway(self.params, self.state)
 
     def predict(self, n: float, delta: float, dt: float) -> None:
         """Propagate over ``dt`` (s) with propeller rate ``n`` and rudder ``delta`` (rad)."""

@@ -246,7 +246,7 @@ def _filter_step(nav_params, st, psi, r, n, delta, k, noise, dt, gps_x, gps_y):
     if m.gyro_ok:
         fl, _ = _gyro_into(p, fl, xs, P, m.r)
     st = _compact(xs, P, fl)
-    return st, event, _solution(st)
+    return st, event, _solution(st, p.k_v)
 
 
 class NavReplay(NamedTuple):

@@ -18,6 +18,10 @@ Per step of ``dt``:
    logic) with period ``guidance_every * dt``; its references are held in between;
 3. the plant's dynamic controllers (for Charlie: surge PI -> ``n``, yaw-rate PI scheduled
    on that ``n`` -> ``delta``), fed back with the navigation solution's surge and yaw rate;
+3b. the transport delay between the controllers and the actuators (computation, radio
+   links; ``[control] delay_s``): a delay line of :data:`DELAY_SLOTS` commands in the
+   state, the command applied at step ``k`` the one computed at step ``k - d / dt``
+   (``u_c(t - d)``; before ``t = d`` the first command, the boat's state at ``t < 0``);
 4. the plant's actuator limits and dynamics;
 5. the plant's integration over ``dt`` with the actuators held (RK4 of eqs. 1, 5, 6 for
    Charlie).
@@ -54,6 +58,7 @@ from usvgnc.vehicles.plant import plant_actuate, plant_columns, plant_inputs, pl
 
 __all__ = [
     "COLUMNS",
+    "DELAY_SLOTS",
     "NAV_EKF",
     "NAV_IDEAL",
     "SimParams",
@@ -85,6 +90,10 @@ COLUMNS = (
 heading, relative to the path tangent). ``n``, ``delta``, ``n_diff``: the plant's
 actuator columns (:func:`~usvgnc.vehicles.plant.plant_columns`).
 """
+
+DELAY_SLOTS = 16
+"""Length of the command delay line: a transport delay of at most ``DELAY_SLOTS - 1``
+steps."""
 
 NAV_IDEAL = 0
 NAV_EKF = 1
@@ -123,6 +132,7 @@ class SimParams(NamedTuple):
     gps_timeout_s: float
     degraded_action: int
     degraded_u: float
+    delay_steps: int
 
 
 class SimState(NamedTuple):
@@ -139,6 +149,37 @@ class SimState(NamedTuple):
     nav: object
     degraded: bool
     psi_hold: float
+    cmds_a: tuple
+    cmds_b: tuple
+
+
+NO_COMMANDS = (0.0,) * DELAY_SLOTS
+"""An empty command delay line (:class:`SimState` ``cmds_a``, ``cmds_b``)."""
+
+
+@kernel
+def _filled(c):
+    """A delay line holding ``c`` in every slot."""
+    return (c, c, c, c, c, c, c, c, c, c, c, c, c, c, c, c)
+
+
+@kernel
+def delayed_commands(sp, st, cmd_a, cmd_b):
+    """The transport delay: push ``(cmd_a, cmd_b)`` onto the delay lines of ``st`` (newest
+    first) and return ``(a, b, cmds_a, cmds_b)``, ``(a, b)`` the commands of
+    ``sp.delay_steps`` steps ago (the first command before there were as many); no delay:
+    the commands themselves and the lines untouched."""
+    if sp.delay_steps <= 0:
+        return cmd_a, cmd_b, st.cmds_a, st.cmds_b
+    if st.step == 0:
+        line_a = _filled(cmd_a)
+        line_b = _filled(cmd_b)
+    else:
+        # numba types a starred tuple display less well than a concatenation
+        line_a = (cmd_a,) + st.cmds_a[:-1]  # noqa: RUF005
+        line_b = (cmd_b,) + st.cmds_b[:-1]  # noqa: RUF005
+    k = sp.delay_steps
+    return line_a[k], line_b[k], line_a, line_b
 
 
 @kernel
@@ -186,7 +227,8 @@ def own_navigation(st):
     """``st`` with its own copy of the navigation latency buffer (see
     :func:`closed_loop_step_owned`)."""
     return SimState(st.veh, st.gui, st.integral_u, st.integral_r, st.u_ref, st.r_ref,
-                    st.err, st.step, own_nav_state(st.nav), st.degraded, st.psi_hold)
+                    st.err, st.step, own_nav_state(st.nav), st.degraded, st.psi_hold,
+                    st.cmds_a, st.cmds_b)
 
 
 @kernel
@@ -236,6 +278,7 @@ def after_navigation(sp, path, st, nav_state, nav, truth):
         sp, nav_state, nav, u_ref, r_ref, st.psi_hold, st.degraded)
     cmd_a, cmd_b, integral_u, integral_r, r_cmd = plant_control(
         sp.control, u_ref, r_ref, nav.u, nav.r, st.veh, st.integral_u, st.integral_r, sp.dt)
+    cmd_a, cmd_b, cmds_a, cmds_b = delayed_commands(sp, st, cmd_a, cmd_b)
     veh = plant_actuate(sp.vehicle, st.veh, cmd_a, cmd_b, sp.dt)
     n_col, delta_col, n_diff = plant_columns(sp.vehicle, veh)
     # true errors with respect to the target P; true ground velocity (eq. 1)
@@ -258,7 +301,7 @@ def after_navigation(sp, path, st, nav_state, nav, truth):
     )
     veh = plant_step(sp.vehicle, veh, sp.current_n, sp.current_e, sp.dt)
     new = SimState(veh, gui, integral_u, integral_r, u_ref, r_ref, err, st.step + 1,
-                   nav_state, degraded, psi_hold)
+                   nav_state, degraded, psi_hold, cmds_a, cmds_b)
     return new, record
 
 

@@ -56,7 +56,7 @@ from usvgnc.navigation.ekf import ekf_params_from_vehicle
 from usvgnc.paths import builders
 from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
-from usvgnc.sim.kernel import COLUMNS
+from usvgnc.sim.kernel import COLUMNS, DELAY_SLOTS
 from usvgnc.vehicles import PLANTS
 from usvgnc.vehicles.plant import surge_acceleration_du, yaw_acceleration_dr
 
@@ -316,10 +316,16 @@ class ControlSection(_Section):
                                                                   "ratio, 0.1 to 10")
     yaw_rate_limit_deg_s: float | None = Field(None, ge=0.1, le=90,
                                                description="|r*| limit (deg/s), 0.1 to 90")
+    delay_s: float = Field(0.0, ge=0, le=1.5,
+                           description="transport delay from the controllers to the "
+                                       "actuators (computation, radio links; s), 0 to 1.5, "
+                                       "a whole number of steps dt, at most "
+                                       f"{DELAY_SLOTS - 1} steps")
 
     def design(self, default):
         """``default`` (a plant's :class:`~usvgnc.control.ControlDesign`) with these keys."""
-        over = {k: v for k, v in self.model_dump().items() if v is not None}
+        over = {k: v for k, v in self.model_dump().items()
+                if v is not None and k != "delay_s"}
         if "yaw_rate_limit_deg_s" in over:
             over["r_ref_max"] = math.radians(over.pop("yaw_rate_limit_deg_s"))
         return default._replace(**over)
@@ -356,6 +362,11 @@ class FilterSection(_Section):
                                                               "(m^2/s^3), 1e-12 to 1")
     gate_prob: float = Field(0.999, ge=0.5, le=0.999999,
                              description="chi-square gate probability, 0.5 to 0.999999")
+    leeway: bool = Field(True, description="model the vehicle's leeway v_r = -k_v u_r r "
+                                           "in the process model when [vehicle] sway is on")
+    compensate_gps_latency: bool = Field(
+        True, description="compensate the GPS latency (navigation.gps_latency_s) in the "
+                          "measurement model; false: the fix is taken as current")
 
 
 class NavigationSection(_Section):
@@ -560,7 +571,8 @@ def check_scenario(sc: Scenario) -> tuple[str, str] | None:
         return f"vehicle.params.{problem[0]}", problem[1]
     top_speed = getattr(overrides, "top_speed", None)
     top = top_speed(vp) if top_speed is not None else math.inf
-    for check in (_current_problem, _step_problem, _tracking_problem, _loop_problem):
+    for check in (_current_problem, _step_problem, _delay_problem, _tracking_problem,
+                  _loop_problem):
         problem = check(sc, vp, top)
         if problem is not None:
             return problem
@@ -608,6 +620,25 @@ def _step_problem(sc: Scenario, vp, top: float):
             f"{RK4_STABLE_STEP / rate:.3g} s")
     if sc.navigation.mode == "ekf":
         return _filter_problem(sc, vp, u, r)
+    return None
+
+
+def _delay_problem(sc: Scenario, vp, top: float):
+    """A transport delay is a whole number of steps ``dt``, at most the delay line's
+    (``DELAY_SLOTS - 1`` steps, :mod:`usvgnc.sim.kernel`)."""
+    delay = sc.control.delay_s
+    if delay <= 0.0:
+        return None
+    dt = sc.simulation.dt
+    steps = delay / dt
+    key = "control.delay_s"
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        return key, (f"delay_s = {delay:g} s is not a whole number of steps dt = {dt:g} s "
+                     f"({steps:.4g} steps): the command delay line shifts by whole steps")
+    if round(steps) > DELAY_SLOTS - 1:
+        return key, (f"delay_s = {delay:g} s is {round(steps)} steps of dt = {dt:g} s, more "
+                     f"than the {DELAY_SLOTS - 1} the delay line holds; use dt >= "
+                     f"{delay / (DELAY_SLOTS - 1):.3g} s or a shorter delay")
     return None
 
 

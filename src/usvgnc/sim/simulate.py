@@ -44,6 +44,7 @@ from usvgnc.sim.kernel import (
     DEGRADED_STOP,
     NAV_EKF,
     NAV_IDEAL,
+    NO_COMMANDS,
     SimParams,
     SimState,
     allocate_record,
@@ -154,8 +155,10 @@ def sensor_params(nv: NavigationSection) -> SensorParams:
 def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
                       seed: int):
     sensors = sensor_params(nv)
-    nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors,
-                                 **nv.filter.model_dump())
+    options = nv.filter.model_dump()
+    if not options.pop("compensate_gps_latency"):
+        options["gps_latency_s"] = 0.0
+    nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors, **options)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     noise = draw_sensor_noise(nav_params.sensors, steps, dt, rng,
                               [(o.start, o.end) for o in nv.gps_outage])
@@ -201,7 +204,7 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
                    sc.current.north, sc.current.east, dt, every, nav_params,
                    NAV_EKF if nv.mode == "ekf" else NAV_IDEAL, nv.gps_timeout_s,
                    DEGRADED_STOP if nv.degraded_action == "stop" else DEGRADED_HOLD,
-                   nv.degraded_speed)
+                   nv.degraded_speed, round(sc.control.delay_s / dt))
     return sp, path, initial_state(sc, path, vp, law, nav_params), noise
 
 
@@ -228,7 +231,8 @@ def initial_state(sc: Scenario, path: Path, vp, law, nav_params) -> SimState:
     gui = initial_guidance_state(law, path.project(x, y))
     nav = initial_nav_state(nav_params, x, y, psi, ini.u) if sc.navigation.mode == "ekf" \
         else _idle_nav_state(nav_params)
-    return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0, nav, False, psi)
+    return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0, nav, False, psi,
+                    NO_COMMANDS, NO_COMMANDS)
 
 
 @functools.lru_cache(maxsize=64)

@@ -21,6 +21,18 @@ model adds the sliding the paper blames for the real boat leaving sharp curves::
 minimum speed to steer. Actuators: ``|delta| <= delta_max`` with a rate limit, ``n`` in
 ``[0, n_max]`` (the controller keeps ``n >= n_min`` while underway).
 
+Actuator chain (:func:`actuator_step`; each stage is neutral at its default, see
+``docs/fidelity.md``): the commands ``(delta_c, n_c)`` (after the loop's transport delay,
+``[control] delay_s``, :mod:`usvgnc.sim.kernel`) drive the rudder servo, a first-order lag
+of time constant ``servo_tau_s`` inside the rate limit, and the propeller-speed dynamics,
+a first-order lag ``prop_tau_s``::
+
+    delta' = sat_{+-delta_rate_max}((sat_{+-delta_max}(delta_c) - delta) / tau_servo)
+    n'     = (sat_{[0, n_max]}(n_c) - n) / tau_n
+
+discretised exactly over a step held constant (``1 - exp(-dt / tau)``); ``tau = 0`` is an
+ideal stage (the rudder then moves at its rate limit, ``n`` follows at once).
+
 The identified coefficients (Caccia, Bruzzone, Bono, IEEE JOE 2008) are not printed in the
 paper; :data:`CHARLIE_DEFAULT` is our parameter set, see ``docs/charlie-model.md``.
 """
@@ -106,6 +118,10 @@ class CharlieParams(NamedTuple):
         Leeway gain: steady ``v_r = -k_v u_r r``.
     tau_v : float, s, > 0
         Leeway time constant.
+    servo_tau_s : float, s, >= 0
+        Rudder servo time constant (0: the rudder moves at its rate limit).
+    prop_tau_s : float, s, >= 0
+        Propeller-speed time constant (0: ``n`` follows its command at once).
     """
 
     model: CharlieModel
@@ -116,6 +132,8 @@ class CharlieParams(NamedTuple):
     sway: bool
     k_v: float
     tau_v: float
+    servo_tau_s: float = 0.0
+    prop_tau_s: float = 0.0
 
 
 class VehicleState(NamedTuple):
@@ -243,16 +261,28 @@ def charlie_rk4_step(p, st, current_n, current_e, dt):
 
 
 @kernel
-def actuator_step(p, st, delta_cmd, n_cmd, dt):
-    """Apply actuator limits: rudder angle and rate limits, propeller range ``[0, n_max]``.
+def lag_gain(tau, dt):
+    """Exact step of a first-order lag ``x' = (x_c - x) / tau`` over ``dt`` with ``x_c``
+    held: ``x <- x + (1 - exp(-dt / tau)) (x_c - x)``; 1 for ``tau = 0`` (no lag)."""
+    if tau <= 0.0:
+        return 1.0
+    return -math.expm1(-dt / tau)
 
-    The rudder moves toward ``delta_cmd`` by at most ``delta_rate_max * dt``; ``n`` follows
-    ``n_cmd`` at once (Charlie's motor servo-amplifiers are much faster than the hull).
+
+@kernel
+def actuator_step(p, st, delta_cmd, n_cmd, dt):
+    """The actuator chain of the module doc: rudder servo (angle limit, first-order lag
+    ``servo_tau_s`` inside the rate limit), propeller lag ``prop_tau_s``, propeller range
+    ``[0, n_max]``.
+
+    With the defaults (no delay, no lags) the rudder moves toward ``delta_cmd`` by at most
+    ``delta_rate_max * dt`` and ``n`` follows ``n_cmd`` at once.
     """
     target = min(max(delta_cmd, -p.delta_max), p.delta_max)
     step = p.delta_rate_max * dt
-    d = st.delta + min(max(target - st.delta, -step), step)
-    n = min(max(n_cmd, 0.0), p.n_max)
+    d = st.delta + min(max(lag_gain(p.servo_tau_s, dt) * (target - st.delta), -step), step)
+    n_target = min(max(n_cmd, 0.0), p.n_max)
+    n = st.n + lag_gain(p.prop_tau_s, dt) * (n_target - st.n)
     return VehicleState(st.x, st.y, st.psi, st.u, st.v, st.r, d, n)
 
 
@@ -328,6 +358,12 @@ class CharlieOverrides(BaseModel):
     k_v: float | None = Field(None, ge=0, le=10, description="leeway gain (s), 0 to 10")
     tau_v: float | None = Field(None, ge=0.5, le=100,
                                 description="leeway time constant (s), 0.5 to 100")
+    servo_tau_s: float | None = Field(None, ge=0, le=2,
+                                      description="rudder servo time constant (s), 0 (ideal "
+                                                  "servo) to 2")
+    prop_tau_s: float | None = Field(None, ge=0, le=5,
+                                     description="propeller-speed time constant (s), 0 "
+                                                 "(instant) to 5")
 
     def apply(self, defaults: CharlieParams, sway: bool) -> CharlieParams:
         """``defaults`` with these overrides and the leeway model on or off."""
