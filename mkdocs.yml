@@ -17,6 +17,7 @@ nav:
       - Guidance laws: guidance-laws.md
       - Charlie model: charlie-model.md
       - Charlie calibration: calibration.md
+      - Lag and leeway (fidelity): fidelity.md
       - Otter model: otter-model.md
       - Navigation: navigation.md
   - API reference: api.md

@@ -19,7 +19,12 @@ from usvgnc.cli._common import console, err_console
 from usvgnc.cli._common import fail as _fail
 from usvgnc.errors import USVError
 
-__all__ = ["DEFAULT_NAVIGATION", "register", "reproduce"]
+__all__ = ["DEFAULT_MODEL", "DEFAULT_NAVIGATION", "MODELS", "register", "reproduce"]
+
+MODELS = ("fidelity", "practical")
+DEFAULT_MODEL = "fidelity"
+"""Model of ``usvgnc reproduce`` when ``--model`` is not given: the adopted lag-and-leeway
+set (issue 13, docs/fidelity.md)."""
 
 DEFAULT_NAVIGATION = "ekf"
 """Navigation of ``usvgnc reproduce`` when ``--navigation`` is not given: the EKF, as on
@@ -37,20 +42,26 @@ def reproduce(
     seed: Annotated[int, typer.Option(help="Base seed of the runs.", min=0)] = 1,
     calibrated: Annotated[bool, typer.Option(
         help="Apply the set in usvgnc/data/charlie_calibrated.toml (written by "
-             "scripts/calibrate.py) as overrides; the shipped defaults are that set, so "
-             "this matters after a new calibration not yet adopted.")]
+             "scripts/calibrate.py) as overrides, on the practical model (implies "
+             "--model practical).")]
     = False,
+    model: Annotated[str, typer.Option(
+        help="fidelity: the adopted lag-and-leeway set of usvgnc/data/"
+             "charlie_fidelity.toml (docs/fidelity.md); practical: the defaults, eqs. 5-6 "
+             "with ideal actuators and no sway.")]
+    = DEFAULT_MODEL,
 ) -> None:
     """Reproduce the paper's Section 5 in simulation: report.md, tables/ and figures/."""
     try:
         from usvgnc.experiments.single import run_interruptible
     except KeyboardInterrupt:
         _fail(f"interrupted; nothing was written to {out}", code=130)
-    run_interruptible(lambda: _reproduce(out, quick, navigation, seed, calibrated), out, _fail)
+    run_interruptible(lambda: _reproduce(out, quick, navigation, seed, calibrated, model),
+                      out, _fail)
 
 
 def _reproduce(out: Path | None, quick: bool, navigation: str, seed: int,
-               calibrated: bool) -> None:
+               calibrated: bool, model: str = DEFAULT_MODEL) -> None:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from usvgnc.errors import RunFault
@@ -60,6 +71,8 @@ def _reproduce(out: Path | None, quick: bool, navigation: str, seed: int,
 
     if out is None:
         _fail("--out: missing required option (the output directory)")
+    if model not in MODELS:
+        _fail(f"--model: must be one of {', '.join(MODELS)} (got {model!r})")
     if navigation not in NAVIGATION_MODES:
         _fail(f"--navigation: must be one of {', '.join(NAVIGATION_MODES)} "
               f"(got {navigation!r})")
@@ -78,6 +91,13 @@ def _reproduce(out: Path | None, quick: bool, navigation: str, seed: int,
         bar.update(job, description=stage, completed=done, total=total)
 
     overrides = None
+    if model == "fidelity" and not calibrated:
+        from usvgnc.experiments.fidelity import load_fidelity
+
+        try:
+            overrides = load_fidelity()
+        except (OSError, KeyError, ValueError) as exc:
+            _fail(f"--model fidelity: cannot read usvgnc/data/charlie_fidelity.toml ({exc})")
     if calibrated:
         from usvgnc.experiments.calibrate import load_calibrated
 

@@ -596,6 +596,64 @@ def _bell_values(rep: Reproduction, ph: Mapping[str, str]) -> dict[str, str]:
     }
 
 
+def fidelity_checks(rep: Reproduction) -> list[tuple[str, float, str, bool]]:
+    """The acceptance criteria of issue 13 on this campaign: ``(criterion, ours, wanted,
+    passed)`` (docs/fidelity.md). Table III entries count from its ``L_par``, ``L_perp``
+    and ``A_U-turn`` rows (the 60 deg overshoot has criteria of its own)."""
+    t3 = {(r["metric"], r["psi_a_deg"]): (r["no_adaptation"], r["with_adaptation"])
+          for r in rep.tables["table3_uturn_means.csv"]}
+    p3 = _ref_table3(rep.reference[REFERENCE_FILES[2]])
+    nan2 = (math.nan, math.nan)
+    out: list[tuple[str, float, str, bool]] = []
+    os_ = t3.get(("overshoot_mean_m", 60.0), nan2)
+    os_p = p3.get(("overshoot_mean_m", 60.0), nan2)
+    out.append(("mean overshoot, 60 deg, no adaptation (m)", os_[0],
+                f"{0.65 * os_p[0]:.2f}-{1.35 * os_p[0]:.2f} (paper {os_p[0]:.2f} +-35 %)",
+                bool(abs(os_[0] - os_p[0]) <= 0.35 * os_p[0])))
+    out.append(("mean overshoot, 60 deg, with adaptation (m)", os_[1],
+                f"below the one without (paper {os_p[1]:.2f})",
+                bool(math.isfinite(os_[1]) and os_[1] < os_[0])))
+    ss = {(tr.group.psi_a_deg, tr.group.adaptation):
+          _mean(m["A_ss_m"] for m in tr.rows if m["uturn"]) for tr in rep.line}
+    v = ss.get((90.0, True), math.nan)
+    out.append(("steady A_ss, 90 deg with adaptation (m)", v, ">= 0.5 (a limit cycle)",
+                bool(v >= 0.5)))
+    for psi in (30.0, 60.0):
+        for adapt in (False, True):
+            v = ss.get((psi, adapt), math.nan)
+            out.append((f"steady A_ss, {psi:g} deg {'with' if adapt else 'no'} adaptation "
+                        "(m)", v, "0.08-0.35", bool(0.08 <= v <= 0.35)))
+    worst, worst_name = 0.0, ""
+    for (metric, psi), ours in t3.items():
+        if metric == "overshoot_mean_m":
+            continue
+        paper = p3.get((metric, psi), nan2)
+        for k, label in ((0, "no"), (1, "with")):
+            dev = abs(_ratio(ours[k], paper[k]) - 1.0) if paper[k] else math.inf
+            dev = dev if math.isfinite(dev) else math.inf
+            if dev >= worst:
+                worst, worst_name = dev, f"{metric} {psi:g} deg {label} adaptation"
+    out.append((f"Table III, largest deviation ({worst_name}, %)", 100.0 * worst,
+                "<= 30", bool(worst <= 0.30)))
+
+    def factor(table) -> float:
+        return 1.0 / _mean(_ratio(table.get(("L_perp_m", p), nan2)[1],
+                                  table.get(("L_perp_m", p), nan2)[0]) for p in (60.0, 30.0))
+
+    f_sim, f_sea = factor(t3), factor(p3)
+    out.append(("L_perp without / with adaptation (30, 60 deg)", f_sim,
+                f"{0.8 * f_sea:.2f}-{1.2 * f_sea:.2f} (paper {f_sea:.2f} +-20 %)",
+                bool(abs(f_sim - f_sea) <= 0.2 * f_sea)))
+    return out
+
+
+def _md_fidelity(rep: Reproduction) -> str:
+    rows = ["| criterion | simulated | wanted | |", "|---|---|---|---|"]
+    for name, ours, wanted, ok in fidelity_checks(rep):
+        rows.append(f"| {name} | {_f(ours)} | {wanted} | {'pass' if ok else 'FAIL'} |")
+    return "\n".join(rows)
+
+
 def _md_simple(rows: Sequence[Mapping], cols: Sequence[str], headers: Sequence[str]) -> str:
     head = "| " + " | ".join(headers) + " |\n|" + "---|" * len(headers) + "\n"
     body = ["| " + " | ".join(_cell(r[c], c) or "–" for c in cols) + " |" for r in rows]
@@ -671,6 +729,7 @@ def render_report(rep: Reproduction) -> str:
              "max abs y1 curves (m)", "max abs y1 straight (m)", "RMS y1 (m)",
              "U-turn diam. (m)", "overshoot (m)", "min u (m/s)", "length (m)")),
         "sharp_table": _md_sharp(rep),
+        "fidelity_table": _md_fidelity(rep),
     }
     text = fill(read_template(REPORT_TEMPLATE), **tables, **_header_values(rep, ph),
                 **_line_values(rep, ph), **_bell_values(rep, ph))

@@ -91,11 +91,14 @@ heading along it (the paper's test 1 approaches "from a far point")."""
 STEADY_S = 45.0
 """Steady state (s) before each inversion: 45 m of line at 1 m/s."""
 
-STEADY_BAND_M = 1.0
-STEADY_ANGLE_DEG = 10.0
-"""Steady-state trigger of the inversions: ``|y1| <= 1 m`` and ``|beta - phi| <= 10 deg``
+STEADY_BAND_M = 2.5
+STEADY_ANGLE_DEG = 25.0
+"""Steady-state trigger of the inversions: ``|y1| <= 2.5 m`` and ``|beta - phi| <= 25 deg``
 held for :data:`STEADY_S`. Wider than the mission defaults so that GPS-level noise on the
-estimated state (``navigation = "ekf"``) does not keep resetting the timer."""
+estimated state (``navigation = "ekf"``) does not keep resetting the timer, and so that a
+boat in a limit cycle about the line (the paper's 90 deg trials with adaptation, Table II:
+A_ss up to 1.76 m) is still inverted after its 45 s "in steady state", as the operators at
+sea did (issue 13; 1 m and 10 deg before, which such a cycle never satisfied)."""
 
 OSCILLATING_BAND_M = 1.0
 """A steady state whose cross-track error swings through more than this (peak to peak,

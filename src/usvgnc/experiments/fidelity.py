@@ -1,0 +1,580 @@
+"""Fidelity calibration (issue 13): the lag and leeway of the sea trials, fitted on ALL of
+Tables I-III under EKF navigation, with an identifiability analysis.
+
+:mod:`usvgnc.experiments.calibrate` fitted three parameters of the practical model
+(eqs. 5-6 as they are) on the Table III means and two overshoots, with ideal navigation.
+This module fits the model with the physics the paper names for what that fit could not
+reproduce ("the delay in copying the reference angular speed", "physical limitations on
+the maximum yaw rate and unmodeled sway"), each a documented option of the simulator:
+
+- ``control.delay_s``: transport delay controllers -> actuators (:mod:`usvgnc.sim.kernel`);
+- ``vehicle.params.servo_tau_s``, ``delta_rate_max_deg_s``: rudder servo lag and rate
+  limit;
+- ``navigation.gps_latency_s``: age of a GPS fix on arrival, left uncompensated by the
+  filter (``[navigation.filter] compensate_gps_latency = false``);
+- ``vehicle.params.k_v``, ``tau_v``: the first-order leeway model (``[vehicle] sway =
+  true``; the EKF models the steady leeway, ``[navigation.filter] leeway``);
+- ``control.yaw_rate_limit_deg_s``, ``control.omega_r``, ``control.omega_u``: the
+  practical yaw-rate limit and the bandwidths of the two PI loops;
+- ``vehicle.params.m_u``: surge inertia (how fast the boat slows when adaptation asks).
+
+Targets (:func:`fidelity_targets`): everything Tables I-III give about the straight-line
+trials, per group (psi_a, adaptation) and computed from the per-manoeuvre rows: the 22
+targets of :func:`~usvgnc.experiments.calibrate.targets` (Table III means, overshoot means
+at 30 and 60 deg) with the same residuals, plus the mean overshoot at 90 deg without
+adaptation (Table I), the mean steady-state A_ss of every group (Tables I-II, ``log``
+residual: it keeps the straight-line steady state honest) and the fraction of manoeuvres
+in a limit cycle (0 everywhere but at 90 deg with adaptation, where the paper reports
+one and leaves the overshoot unmeasured; residual: the difference of the fractions).
+The bell-path results are never used.
+
+Runs: the straight-line campaign (:func:`~usvgnc.experiments.trials.run_line_trials`,
+:data:`UTURNS` U-turns per group) under EKF navigation with the default sensor noise, and
+:data:`REPLICATES` seeds (common random numbers: every evaluation sees the same noise, so
+the cost is a deterministic function of the parameters and the fit reproducible).
+Search: a Latin hypercube of :data:`LHS_POINTS` points over the box (seeded), then
+Nelder-Mead from the best, never leaving the box (the delay rounded to whole steps).
+
+Identifiability (:func:`identifiability`): (1) cost slices through the optimum along each
+parameter; (2) a bootstrap over the manoeuvres of the tables, linearised about the fit:
+each replicate resamples the rows of each group, recomputes the targets and moves the
+parameters by the Gauss-Newton step ``-(J^T J + lambda I)^-1 J^T dr`` (``J`` the finite-
+difference Jacobian of the residuals in normalised coordinates), clipped to the box; the
+2.5-97.5 % range of the replicates is the interval. A parameter whose slice is flat and
+whose interval spans most of its range is NOT pinned by the data.
+
+One command: ``python scripts/calibrate_fidelity.py`` (writes
+``src/usvgnc/data/charlie_fidelity.toml`` and ``docs/fidelity-fit.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.stats import qmc
+
+from usvgnc.experiments.calibrate import (
+    MISSING_RESIDUAL,
+    Parameter,
+    Target,
+    _from_unit,
+    _num,
+    _to_unit,
+    residual,
+    targets,
+)
+from usvgnc.experiments.reproduce import REFERENCE_FILES, load_reference
+from usvgnc.experiments.trials import DT, PAPER_LINE_GROUPS, LineGroup, run_line_trials
+
+__all__ = [
+    "FIDELITY_FIXED",
+    "FIDELITY_PARAMETERS",
+    "FidelityFit",
+    "fidelity_residual",
+    "fidelity_targets",
+    "fit_fidelity",
+    "group_statistics",
+    "identifiability",
+    "load_fidelity",
+    "old_cost",
+]
+
+FIDELITY_PARAMETERS = (
+    Parameter("control.yaw_rate_limit_deg_s", 4.0, 12.0, 6.20713, False, "deg/s",
+              "practical yaw-rate limit (\\|r*\\| clamp)"),
+    Parameter("control.omega_r", 0.2, 1.5, 0.2, True, "rad/s",
+              "yaw-rate loop natural frequency"),
+    Parameter("control.omega_u", 0.2, 1.5, 0.5, True, "rad/s",
+              "surge loop natural frequency"),
+    Parameter("vehicle.params.m_u", 3.0, 12.0, 7.062698, True, "normalised",
+              "surge inertia (surge time constant at cruise 1.7-6.7 s)"),
+    Parameter("control.delay_s", 0.0, 1.0, 0.0, False, "s",
+              "transport delay controllers -> actuators (computation, radio links)"),
+    Parameter("vehicle.params.servo_tau_s", 0.0, 0.8, 0.0, False, "s",
+              "rudder servo time constant"),
+    Parameter("vehicle.params.delta_rate_max_deg_s", 10.0, 60.0, 40.0, True, "deg/s",
+              "rudder rate limit"),
+    Parameter("navigation.gps_latency_s", 0.0, 2.0, 0.0, False, "s",
+              "age of a GPS fix on arrival, not compensated by the filter"),
+    Parameter("vehicle.params.k_v", 0.0, 2.0, 0.0, False, "s",
+              "leeway gain: steady v_r = -k_v u_r r (drift angle k_v r)"),
+    Parameter("vehicle.params.tau_v", 0.5, 4.0, 2.0, True, "s",
+              "leeway (sway) time constant"),
+)
+"""The fitted parameters, their physically plausible ranges for a 2.4 m, 300 kg catamaran
+and their values before this fit (the practical-model calibration, leeway off: ``k_v =
+0`` is the sway model switched off). Ranges: a small radio-linked USV has 0.1-0.5 s of
+computation and link latency, so an actuator-side delay up to 1 s; a GPS receiver of the
+time delivered its 1 Hz fix 0.5-1.5 s after the measurement, more when the fix reached the
+filter through a radio link, so a latency up to 2 s; rudder servos 0.05-0.5 s and 10-60
+deg/s; drift angles in turns of a few degrees at a few deg/s give ``k_v`` up to about
+2 s; a sway time constant of a 300 kg hull with its added mass of 0.5-4 s. The propeller
+lag ``prop_tau_s`` is NOT fitted: with the hull's surge time constant of 4-7 s a
+sub-second propeller lag hardly shows in the trials."""
+
+FIDELITY_FIXED: dict[str, object] = {"vehicle.sway": True,
+                                     "navigation.filter.compensate_gps_latency": False}
+"""Set in every run of the fit: the leeway model on (``k_v = 0`` switches its effect off);
+the GPS latency left uncompensated (the filter takes a fix as current, as a filter that is
+not told the receiver's latency does; ``gps_latency_s = 0`` switches it off)."""
+
+UTURNS = 3
+"""U-turns per group and replicate."""
+
+REPLICATES = 2
+"""Noise seeds per evaluation (common to every evaluation)."""
+
+LHS_POINTS = 80
+MAXITER = 240
+SEED = 2009
+ASS_SCALE = 1.0
+"""Residual of a group's mean A_ss: ``ASS_SCALE * log(ours / paper)``."""
+CYCLE_SCALE = 1.0
+"""Residual of a group's limit-cycle fraction: ``CYCLE_SCALE * (ours - paper)``."""
+
+
+def _groups(uturns: int) -> list[LineGroup]:
+    return [LineGroup(g.psi_a_deg, g.adaptation, uturns) for g in PAPER_LINE_GROUPS]
+
+
+def _rows_by_group(tables: Mapping[str, list[dict]] | None = None) -> dict:
+    """The paper's per-manoeuvre rows ``{(psi_a, adaptation): [row, ...]}`` (numbers)."""
+    out: dict = {}
+    for name, adaptation in ((REFERENCE_FILES[0], False), (REFERENCE_FILES[1], True)):
+        rows = load_reference(name) if tables is None else tables[name]
+        for r in rows:
+            key = (_num(r["psi_a_deg"]), adaptation)
+            out.setdefault(key, []).append({k: _num(v) for k, v in r.items()})
+    return out
+
+
+def fidelity_targets(rows: Mapping | None = None) -> list[Target]:
+    """Every target of the fit (module docstring), from the paper's rows (or ``rows``,
+    ``{(psi_a, adaptation): [row dicts]}``, for the bootstrap)."""
+    base = targets()
+    if rows is None:
+        rows = _rows_by_group()
+    else:
+        base = []  # rebuilt from the rows below
+        for (psi, adapt), rr in sorted(rows.items()):
+            uturns = [r for r in rr if math.isfinite(r["L_par_m"])]
+            for metric in ("L_par_m", "L_perp_m", "A_uturn_m2"):
+                base.append(Target(metric, psi, adapt,
+                                   float(np.mean([r[metric] for r in uturns])), "resampled"))
+            if psi in (30.0, 60.0):
+                base.append(Target("overshoot_m", psi, adapt,
+                                   float(np.mean([r["overshoot_m"] for r in uturns])),
+                                   "resampled"))
+    out = list(base)
+    for (psi, adapt), rr in sorted(rows.items()):
+        table = "Table II" if adapt else "Table I"
+        uturns = [r for r in rr if math.isfinite(r["L_par_m"])]
+        if psi == 90.0 and not adapt:
+            out.append(Target("overshoot_m", psi, adapt,
+                              float(np.mean([r["overshoot_m"] for r in uturns])),
+                              f"{table}, mean of the U-turns"))
+        out.append(Target("A_ss_m", psi, adapt, float(np.mean([r["A_ss_m"] for r in rr])),
+                          f"{table}, mean of the manoeuvres"))
+        cycle = float(np.mean([not math.isfinite(r["overshoot_m"]) for r in uturns]))
+        out.append(Target("limit_cycle", psi, adapt, cycle,
+                          f"{table}: overshoot not measured (limit cycle)" if cycle else
+                          f"{table}: every overshoot measured"))
+    return out
+
+
+def fidelity_residual(t: Target, ours: float) -> float:
+    """Residual of one target: :func:`~usvgnc.experiments.calibrate.residual` for the
+    U-turn metrics, ``log`` ratio for A_ss, difference for the limit-cycle fraction."""
+    if t.metric == "limit_cycle":
+        return CYCLE_SCALE * (ours - t.paper) if math.isfinite(ours) else MISSING_RESIDUAL
+    if t.metric == "A_ss_m":
+        if not math.isfinite(ours) or ours <= 0.0:
+            return MISSING_RESIDUAL
+        return ASS_SCALE * math.log(ours / t.paper)
+    return residual(t, ours)
+
+
+def group_statistics(overrides: Mapping[str, object], *, navigation: str = "ekf",
+                     replicates: int = REPLICATES, uturns: int = UTURNS,
+                     threads: int | None = None) -> dict:
+    """Per group, over the U-turns of every replicate: the mean L_par, L_perp, A_U-turn,
+    overshoot (U-turns not in a limit cycle), A_ss (every manoeuvre reported), the
+    fraction of U-turns in a limit cycle; keyed ``(metric, psi_a_deg, adaptation)``.
+    Replicate ``i`` runs with seeds ``1 + 10 i + g``."""
+    pooled: dict = {}
+    for i in range(replicates):
+        trials = run_line_trials(_groups(uturns), navigation=navigation, seed=1 + 10 * i,
+                                 overrides=overrides, threads=threads)
+        for tr in trials:
+            key = (tr.group.psi_a_deg, tr.group.adaptation)
+            pooled.setdefault(key, []).extend(m for m in tr.rows if m["uturn"])
+    out = {}
+    for (psi, adapt), rows in pooled.items():
+        for metric in ("L_par_m", "L_perp_m", "A_uturn_m2", "overshoot_m", "A_ss_m"):
+            v = [m[metric] for m in rows if math.isfinite(m[metric])]
+            out[(metric, psi, adapt)] = float(np.mean(v)) if v else math.nan
+        done = [m for m in rows if math.isfinite(m["L_par_m"])]
+        out[("limit_cycle", psi, adapt)] = (float(np.mean([bool(m["oscillating"])
+                                                          for m in done]))
+                                            if done else math.nan)
+    return out
+
+
+def residuals_of(stats: Mapping, tgts: Sequence[Target]) -> np.ndarray:
+    """Residual vector of ``stats`` (:func:`group_statistics`) against ``tgts``."""
+    return np.array([fidelity_residual(t, stats.get((t.metric, t.psi_a_deg, t.adaptation),
+                                                    math.nan)) for t in tgts])
+
+
+def old_cost(stats: Mapping) -> float:
+    """The cost on the residual definitions of :mod:`usvgnc.experiments.calibrate` (its 22
+    targets, sum of squares), for a comparison with its fit (2.47)."""
+    return float(np.sum(np.square(residuals_of(stats, targets()))))
+
+
+def _values(z: np.ndarray, params: Sequence[Parameter]) -> dict[str, float]:
+    out = {}
+    for p, zi in zip(params, z, strict=True):
+        v = _from_unit(p, float(zi))
+        if p.key in ("control.delay_s", "navigation.gps_latency_s"):
+            v = round(v / DT) * DT  # whole steps
+        out[p.key] = round(v, 6)
+    return out
+
+
+@dataclass(frozen=True)
+class FidelityFit:
+    """Result of :func:`fit_fidelity` (and :func:`identifiability`).
+
+    Attributes
+    ----------
+    values : dict
+        The fitted overrides (dotted keys, with :data:`FIDELITY_FIXED`).
+    cost, start_cost : float
+        Sum of squared residuals over :func:`fidelity_targets`: fit and starting set
+        (``Parameter.default``, the practical-model calibration).
+    old_cost, start_old_cost : float
+        Cost on the 22 targets of :mod:`usvgnc.experiments.calibrate` (same runs).
+    targets : list of Target
+    stats, start_stats : dict
+        :func:`group_statistics` of the fit and of the starting set.
+    residuals : list of float
+    evaluations : int
+    seconds : float
+    slices : dict
+        ``key -> [(value, cost), ...]`` through the optimum.
+    intervals : dict
+        ``key -> (low, high)``: the 2.5-97.5 % bootstrap range.
+    """
+
+    values: dict[str, object]
+    cost: float
+    start_cost: float
+    old_cost: float
+    start_old_cost: float
+    targets: list[Target]
+    stats: dict = field(repr=False)
+    start_stats: dict = field(repr=False)
+    residuals: list[float] = field(repr=False)
+    evaluations: int = 0
+    seconds: float = 0.0
+    slices: dict = field(default_factory=dict)
+    intervals: dict = field(default_factory=dict)
+
+
+def fit_fidelity(*, params: Sequence[Parameter] = FIDELITY_PARAMETERS,
+                 fixed: Mapping[str, object] = FIDELITY_FIXED, navigation: str = "ekf",
+                 replicates: int = REPLICATES, uturns: int = UTURNS,
+                 lhs_points: int = LHS_POINTS, maxiter: int = MAXITER, seed: int = SEED,
+                 threads: int | None = None,
+                 progress: Callable[[int, float], None] | None = None,
+                 restarts: int = 2) -> tuple[FidelityFit, Callable]:
+    """Fit ``params`` to :func:`fidelity_targets` (Latin hypercube, then Nelder-Mead).
+
+    The cost is rugged (a limit cycle appears or not, a U-turn swings across the line or
+    not), so Nelder-Mead stops short of the best point: after it, the slices of each
+    parameter through its result are searched (6 points) and, while one
+    is better, Nelder-Mead starts again from it (at most ``restarts`` times).
+
+    Returns the fit and its cost function of normalised coordinates (for
+    :func:`identifiability`, which reuses its cache).
+    """
+    start = time.perf_counter()
+    tgts = fidelity_targets()
+    cache: dict[tuple, tuple[float, dict]] = {}
+    best = [math.inf]
+
+    def stats_of(values: Mapping[str, float]) -> dict:
+        key = tuple(values.values())
+        if key not in cache:
+            st = group_statistics({**fixed, **values}, navigation=navigation,
+                                  replicates=replicates, uturns=uturns, threads=threads)
+            cache[key] = (float(np.sum(np.square(residuals_of(st, tgts)))), st)
+            best[0] = min(best[0], cache[key][0])
+            if progress is not None:
+                progress(len(cache), best[0])
+        return cache[key][1]
+
+    def cost_of(z: np.ndarray) -> float:
+        values = _values(z, params)
+        stats_of(values)
+        outside = float(np.sum(np.square(np.clip(z, None, 0.0))
+                               + np.square(np.clip(z - 1.0, 0.0, None))))
+        return cache[tuple(values.values())][0] + 10.0 * outside
+
+    z_start = np.array([_to_unit(p, p.default) for p in params])
+    pts = [z_start, *qmc.LatinHypercube(d=len(params), seed=seed).random(lhs_points)]
+    scored = [(cost_of(np.asarray(z)), np.asarray(z)) for z in pts]
+    c0, z0 = min(scored, key=lambda s: s[0])
+    simplex = [z0.copy()]
+    for i in range(z0.size):
+        z = z0.copy()
+        z[i] = z[i] - 0.15 if z[i] + 0.15 > 1.0 else z[i] + 0.15
+        simplex.append(z)
+    res = minimize(cost_of, z0, method="Nelder-Mead",
+                   options={"maxiter": maxiter, "xatol": 1e-3, "fatol": 1e-4,
+                            "initial_simplex": np.array(simplex)})
+    z = np.clip(res.x, 0.0, 1.0) if res.fun <= c0 else z0
+    cz = cost_of(z)
+    for _ in range(restarts):
+        z_best, c_best = z, cz
+        for i in range(z.size):
+            for zi in np.linspace(0.0, 1.0, 6):
+                zz = z.copy()
+                zz[i] = zi
+                c = cost_of(zz)
+                if c < c_best:
+                    z_best, c_best = zz, c
+        if c_best >= cz:
+            break
+        simplex = [z_best.copy()]
+        for i in range(z_best.size):
+            zz = z_best.copy()
+            zz[i] = zz[i] - 0.08 if zz[i] + 0.08 > 1.0 else zz[i] + 0.08
+            simplex.append(zz)
+        res = minimize(cost_of, z_best, method="Nelder-Mead",
+                       options={"maxiter": maxiter // 2, "xatol": 1e-3, "fatol": 1e-4,
+                                "initial_simplex": np.array(simplex)})
+        z, cz = (np.clip(res.x, 0.0, 1.0), res.fun) if res.fun < c_best else (z_best, c_best)
+    values = _values(z, params)
+    st = stats_of(values)
+    start_values = _values(z_start, params)
+    st0 = stats_of(start_values)
+    r = residuals_of(st, tgts)
+    fit = FidelityFit({**fixed, **values}, float(np.sum(r * r)),
+                      float(np.sum(np.square(residuals_of(st0, tgts)))), old_cost(st),
+                      old_cost(st0), tgts, st, st0, r.tolist(), len(cache),
+                      time.perf_counter() - start)
+    fit.__dict__["_z"] = z
+    return fit, cost_of
+
+
+def identifiability(fit: FidelityFit, cost_of: Callable, *,
+                    params: Sequence[Parameter] = FIDELITY_PARAMETERS,
+                    fixed: Mapping[str, object] = FIDELITY_FIXED, navigation: str = "ekf",
+                    replicates: int = REPLICATES, uturns: int = UTURNS,
+                    slice_levels: int = 6, boot: int = 400, seed: int = SEED,
+                    threads: int | None = None) -> FidelityFit:
+    """Cost slices and the linearised bootstrap over manoeuvres (module docstring)."""
+    z = fit.__dict__["_z"]
+    tgts = fit.targets
+    slices = {}
+    for i, p in enumerate(params):
+        pts = []
+        for zi in np.linspace(0.0, 1.0, slice_levels):
+            zz = z.copy()
+            zz[i] = zi
+            pts.append((_values(zz, params)[p.key], cost_of(zz)))
+        pts.append((fit.values[p.key], fit.cost))
+        slices[p.key] = sorted(set(pts))
+    # Jacobian of the residuals in normalised coordinates (central where the box allows)
+    r0 = np.asarray(fit.residuals)
+    J = np.empty((r0.size, len(params)))
+    for i in range(len(params)):
+        h = 0.08
+        zp = z.copy()
+        zm = z.copy()
+        zp[i] = min(1.0, z[i] + h)
+        zm[i] = max(0.0, z[i] - h)
+        rp = residuals_of(group_statistics({**fixed, **_values(zp, params)},
+                                           navigation=navigation, replicates=replicates,
+                                           uturns=uturns, threads=threads), tgts)
+        rm = residuals_of(group_statistics({**fixed, **_values(zm, params)},
+                                           navigation=navigation, replicates=replicates,
+                                           uturns=uturns, threads=threads), tgts)
+        J[:, i] = (rp - rm) / max(zp[i] - zm[i], 1e-9)
+    # bootstrap over the manoeuvres of the tables
+    rows = _rows_by_group()
+    rng = np.random.default_rng(seed)
+    lam = 1e-3 * float(np.trace(J.T @ J)) / len(params)
+    A = J.T @ J + lam * np.eye(len(params))
+    draws = np.empty((boot, len(params)))
+    for b in range(boot):
+        sample = {}
+        for key, rr in rows.items():
+            uturns_rows = [r for r in rr if math.isfinite(r["L_par_m"])]
+            others = [r for r in rr if not math.isfinite(r["L_par_m"])]
+            pick = rng.integers(0, len(uturns_rows), len(uturns_rows))
+            sample[key] = others + [uturns_rows[k] for k in pick]
+        by = {(t.metric, t.psi_a_deg, t.adaptation): t for t in fidelity_targets(sample)}
+        tb = [by[(t.metric, t.psi_a_deg, t.adaptation)] for t in tgts]
+        rb = residuals_of(fit.stats, tb)
+        dz = -np.linalg.solve(A, J.T @ rb) + np.linalg.solve(A, J.T @ r0)
+        draws[b] = np.clip(z + dz, 0.0, 1.0)
+    intervals = {}
+    for i, p in enumerate(params):
+        lo, hi = np.percentile(draws[:, i], [2.5, 97.5])
+        intervals[p.key] = (round(float(_from_unit(p, float(lo))), 4),
+                            round(float(_from_unit(p, float(hi))), 4))
+    out = FidelityFit(**{**{f: getattr(fit, f) for f in fit.__dataclass_fields__},
+                         "slices": slices, "intervals": intervals})
+    out.__dict__["_z"] = z
+    out.__dict__["_jacobian"] = J
+    return out
+
+
+def load_fidelity(text: str | None = None) -> dict[str, object]:
+    """The adopted fidelity set (dotted overrides) from ``charlie_fidelity.toml`` (the copy
+    shipped with the package unless ``text`` is given)."""
+    if text is None:
+        from importlib import resources
+
+        text = resources.files("usvgnc").joinpath("data", "charlie_fidelity.toml") \
+            .read_text(encoding="utf-8")
+    data = tomllib.loads(text)["scenario"]
+    out: dict[str, object] = {}
+
+    def walk(node: Mapping, prefix: str) -> None:
+        for k, v in node.items():
+            if isinstance(v, Mapping):
+                walk(v, f"{prefix}{k}.")
+            else:
+                out[f"{prefix}{k}"] = v
+
+    walk(data, "")
+    return out
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, int):
+        return str(v)
+    return f'"{v}"'
+
+
+def fidelity_toml(fit: FidelityFit) -> str:
+    """The fitted set: ``[scenario...]`` a scenario fragment, ``[fit]``, ``[intervals]``,
+    ``[[residuals]]``."""
+    tables: dict[str, dict[str, object]] = {}
+    for key, value in fit.values.items():
+        section, _, name = key.rpartition(".")
+        tables.setdefault(section, {})[name] = value
+    lines = [
+        "# Charlie with lag and leeway, fitted to all of the paper's Tables I-III under EKF",
+        "# navigation by usvgnc.experiments.fidelity (scripts/calibrate_fidelity.py).",
+        "# The set usvgnc reproduce uses; see docs/fidelity.md and docs/fidelity-fit.md.",
+        "",
+        "[fit]",
+        f"cost = {fit.cost!r}",
+        f"start_cost = {fit.start_cost!r}",
+        f"old_cost = {fit.old_cost!r}",
+        f"start_old_cost = {fit.start_old_cost!r}",
+        f"targets = {len(fit.targets)}",
+        f"evaluations = {fit.evaluations}",
+        f'method = "Latin hypercube ({LHS_POINTS}) then Nelder-Mead; EKF navigation, '
+        f'{REPLICATES} noise replicates x {UTURNS} U-turns per group"',
+        "",
+    ]
+    for section in sorted(tables):
+        lines.append(f"[scenario.{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in tables[section].items()]
+        lines.append("")
+    if fit.intervals:
+        lines.append("[intervals]")
+        lines += [f'"{k}" = [{lo!r}, {hi!r}]' for k, (lo, hi) in fit.intervals.items()]
+        lines.append("")
+    for t, r in zip(fit.targets, fit.residuals, strict=True):
+        key = (t.metric, t.psi_a_deg, t.adaptation)
+        lines += ["[[residuals]]", f'metric = "{t.metric}"', f"psi_a_deg = {t.psi_a_deg!r}",
+                  f"adaptation = {_toml_value(t.adaptation)}", f"paper = {t.paper!r}",
+                  f"fitted = {_nan(fit.stats.get(key, math.nan))}",
+                  f"start = {_nan(fit.start_stats.get(key, math.nan))}",
+                  f"residual = {r!r}", f'source = "{t.source}"', ""]
+    return "\n".join(lines)
+
+
+def _nan(v: float) -> str:
+    return "nan" if not math.isfinite(v) else repr(round(float(v), 6))
+
+
+def _f(v: float, d: int = 2) -> str:
+    return "–" if not math.isfinite(v) else f"{v:.{d}f}"
+
+
+def fidelity_markdown(fit: FidelityFit, params: Sequence[Parameter] = FIDELITY_PARAMETERS
+                      ) -> str:
+    """``docs/fidelity-fit.md``: parameters with intervals, slices, residuals."""
+    lines = [
+        "# Fidelity fit: generated tables",
+        "",
+        "Generated by `python scripts/calibrate_fidelity.py` "
+        "(`usvgnc.experiments.fidelity`); read `docs/fidelity.md` for what it means.",
+        "",
+        f"Cost over the {len(fit.targets)} targets: {fit.cost:.3f} fitted, "
+        f"{fit.start_cost:.3f} at the start (the practical-model calibration). On the 22 "
+        f"targets and residuals of docs/calibration.md: {fit.old_cost:.3f} fitted, "
+        f"{fit.start_old_cost:.3f} at the start (EKF navigation here; 2.47 there, ideal "
+        f"navigation). {fit.evaluations} evaluations, {fit.seconds:.0f} s.",
+        "",
+        "## Parameters",
+        "",
+        "| parameter | start | fitted | 95 % bootstrap interval | plausible range | unit | "
+        "meaning |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in params:
+        lo, hi = fit.intervals.get(p.key, (math.nan, math.nan))
+        lines.append(f"| `{p.key}` | {p.default:g} | {fit.values[p.key]:.4g} | "
+                     f"[{lo:.3g}, {hi:.3g}] | [{p.lower:g}, {p.upper:g}] | {p.unit} | "
+                     f"{p.meaning} |")
+    lines += ["", "## Cost slices through the optimum", "",
+              "Cost with one parameter moved across its range, the others at the fit.", ""]
+    for p in params:
+        pts = fit.slices.get(p.key, [])
+        lines.append(f"- `{p.key}`: " + ", ".join(f"{v:.3g} -> {c:.2f}" for v, c in pts))
+    lines += ["", "## Residuals", "",
+              "| metric | psi_a (deg) | adaptation | paper | fitted | start | residual | "
+              "source |", "|---|---|---|---|---|---|---|---|"]
+    for t, r in zip(fit.targets, fit.residuals, strict=True):
+        key = (t.metric, t.psi_a_deg, t.adaptation)
+        lines.append(f"| {t.metric} | {t.psi_a_deg:g} | {'yes' if t.adaptation else 'no'} "
+                     f"| {t.paper:.2f} | {_f(fit.stats.get(key, math.nan))} | "
+                     f"{_f(fit.start_stats.get(key, math.nan))} | {r:+.3f} | {t.source} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_fidelity(docs: str | FsPath, data_file: str | FsPath, *, threads: int | None = None,
+                   progress: Callable[[int, float], None] | None = None,
+                   **options) -> FidelityFit:
+    """Fit, analyse, and write ``docs`` (Markdown) and ``data_file`` (TOML)."""
+    fit, cost_of = fit_fidelity(threads=threads, progress=progress, **options)
+    fit = identifiability(fit, cost_of, threads=threads)
+    text = fidelity_toml(fit)
+    if load_fidelity(text) != dict(fit.values):
+        raise RuntimeError("fidelity TOML does not round-trip")  # a bug, not input
+    for path, body in ((FsPath(docs), fidelity_markdown(fit)), (FsPath(data_file), text)):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(body, encoding="utf-8")
+        tmp.replace(path)
+    return fit
