@@ -246,3 +246,27 @@ def test_shipped_reference_tables_equal_the_shared_ones(name):
 
     shipped = resources.files("usvgnc").joinpath("data", "reference", name).read_bytes()
     assert shipped == (SHARED_REFERENCE / name).read_bytes()
+
+
+def test_the_report_lists_the_criteria_of_the_fidelity_issue(quick_rep):
+    from usvgnc.experiments.reproduce import fidelity_checks
+
+    checks = fidelity_checks(quick_rep)
+    names = [c[0] for c in checks]
+    assert names[0] == "mean overshoot, 60 deg, no adaptation (m)"
+    assert any(n.startswith("Table III, largest deviation") for n in names)
+    assert names[-1] == "L_perp without / with adaptation (30, 60 deg)"
+    # the paper's own numbers pass its own bands
+    ov = next(c for c in checks if c[0].startswith("mean overshoot, 60 deg, no"))
+    assert "paper 2.39" in ov[2]
+    report = render_report(quick_rep)
+    assert "**Effects of the sea trials (issue 13, docs/fidelity.md).**" in report
+    for name, *_ in checks:
+        assert f"| {name} |" in report
+
+
+def test_reproduce_refuses_an_unknown_model(tmp_path):
+    r = CliRunner().invoke(_app(), ["reproduce", "--out", str(tmp_path), "--model", "x"])
+    assert r.exit_code == 2
+    assert "--model: must be one of fidelity, practical" in r.output
+    assert not (tmp_path / "report.md").exists()

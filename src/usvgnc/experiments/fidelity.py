@@ -29,7 +29,7 @@ one and leaves the overshoot unmeasured; residual: the difference of the fractio
 The bell-path results are never used.
 
 Runs: the straight-line campaign (:func:`~usvgnc.experiments.trials.run_line_trials`,
-:data:`UTURNS` U-turns per group) under EKF navigation with the default sensor noise, and
+the paper's manoeuvres per group, :data:`UTURNS`) under EKF navigation with the default sensor noise, and
 :data:`REPLICATES` seeds (common random numbers: every evaluation sees the same noise, so
 the cost is a deterministic function of the parameters and the fit reproducible).
 Search: a Latin hypercube of :data:`LHS_POINTS` points over the box (seeded), then
@@ -97,7 +97,7 @@ FIDELITY_PARAMETERS = (
               "surge inertia (surge time constant at cruise 1.7-6.7 s)"),
     Parameter("control.delay_s", 0.0, 1.0, 0.0, False, "s",
               "transport delay controllers -> actuators (computation, radio links)"),
-    Parameter("vehicle.params.servo_tau_s", 0.0, 0.8, 0.0, False, "s",
+    Parameter("vehicle.params.servo_tau_s", 0.0, 1.0, 0.0, False, "s",
               "rudder servo time constant"),
     Parameter("vehicle.params.delta_rate_max_deg_s", 10.0, 60.0, 40.0, True, "deg/s",
               "rudder rate limit"),
@@ -113,11 +113,12 @@ and their values before this fit (the practical-model calibration, leeway off: `
 0`` is the sway model switched off). Ranges: a small radio-linked USV has 0.1-0.5 s of
 computation and link latency, so an actuator-side delay up to 1 s; a GPS receiver of the
 time delivered its 1 Hz fix 0.5-1.5 s after the measurement, more when the fix reached the
-filter through a radio link, so a latency up to 2 s; rudder servos 0.05-0.5 s and 10-60
-deg/s; drift angles in turns of a few degrees at a few deg/s give ``k_v`` up to about
-2 s; a sway time constant of a 300 kg hull with its added mass of 0.5-4 s. The propeller
-lag ``prop_tau_s`` is NOT fitted: with the hull's surge time constant of 4-7 s a
-sub-second propeller lag hardly shows in the trials."""
+filter through a radio link, so a latency up to 2 s; rudder actuators 0.05-1 s (a linear
+actuator on twin rudders is at the slow end) and 10-60 deg/s; drift angles in turns of a
+few degrees at a few deg/s give ``k_v`` up to about 2 s; a sway time constant of a 300 kg
+hull with its added mass of 0.5-4 s. The propeller lag ``prop_tau_s`` is NOT fitted: with
+the hull's surge time constant of 4-7 s a sub-second propeller lag hardly shows in the
+trials."""
 
 FIDELITY_FIXED: dict[str, object] = {"vehicle.sway": True,
                                      "navigation.filter.compensate_gps_latency": False}
@@ -125,22 +126,31 @@ FIDELITY_FIXED: dict[str, object] = {"vehicle.sway": True,
 the GPS latency left uncompensated (the filter takes a fix as current, as a filter that is
 not told the receiver's latency does; ``gps_latency_s = 0`` switches it off)."""
 
-UTURNS = 3
-"""U-turns per group and replicate."""
+UTURNS: int | None = None
+"""U-turns per group and replicate; None: the paper's (5 at 60 deg without adaptation
+after the approach, 6, 6, then 7, 7, 6 with adaptation), as ``usvgnc reproduce`` runs
+them."""
 
 REPLICATES = 2
-"""Noise seeds per evaluation (common to every evaluation)."""
+"""Noise seeds per evaluation (common to every evaluation). Replicate 0 has the seeds of
+``usvgnc reproduce`` (group ``g``: seed ``1 + g``), so its runs are the campaign's simulated
+Tables I-II; replicate 1 has independent noise, so the fit does not follow one noise
+realisation."""
 
 LHS_POINTS = 80
 MAXITER = 240
 SEED = 2009
 ASS_SCALE = 1.0
 """Residual of a group's mean A_ss: ``ASS_SCALE * log(ours / paper)``."""
+SLICE_DELTA = 1.0
+"""Cost increase that bounds a slice interval (:class:`FidelityFit`)."""
 CYCLE_SCALE = 1.0
 """Residual of a group's limit-cycle fraction: ``CYCLE_SCALE * (ours - paper)``."""
 
 
-def _groups(uturns: int) -> list[LineGroup]:
+def _groups(uturns: int | None) -> list[LineGroup]:
+    if uturns is None:
+        return list(PAPER_LINE_GROUPS)
     return [LineGroup(g.psi_a_deg, g.adaptation, uturns) for g in PAPER_LINE_GROUPS]
 
 
@@ -202,7 +212,7 @@ def fidelity_residual(t: Target, ours: float) -> float:
 
 
 def group_statistics(overrides: Mapping[str, object], *, navigation: str = "ekf",
-                     replicates: int = REPLICATES, uturns: int = UTURNS,
+                     replicates: int = REPLICATES, uturns: int | None = UTURNS,
                      threads: int | None = None) -> dict:
     """Per group, over the U-turns of every replicate: the mean L_par, L_perp, A_U-turn,
     overshoot (U-turns not in a limit cycle), A_ss (every manoeuvre reported), the
@@ -272,6 +282,10 @@ class FidelityFit:
         ``key -> [(value, cost), ...]`` through the optimum.
     intervals : dict
         ``key -> (low, high)``: the 2.5-97.5 % bootstrap range.
+    slice_intervals : dict
+        ``key -> (low, high)``: the values of its slice whose cost is within
+        :data:`SLICE_DELTA` of the fit's (at the slice's resolution); a parameter whose
+        slice interval spans most of its range is not pinned by the data.
     """
 
     values: dict[str, object]
@@ -287,11 +301,12 @@ class FidelityFit:
     seconds: float = 0.0
     slices: dict = field(default_factory=dict)
     intervals: dict = field(default_factory=dict)
+    slice_intervals: dict = field(default_factory=dict)
 
 
 def fit_fidelity(*, params: Sequence[Parameter] = FIDELITY_PARAMETERS,
                  fixed: Mapping[str, object] = FIDELITY_FIXED, navigation: str = "ekf",
-                 replicates: int = REPLICATES, uturns: int = UTURNS,
+                 replicates: int = REPLICATES, uturns: int | None = UTURNS,
                  lhs_points: int = LHS_POINTS, maxiter: int = MAXITER, seed: int = SEED,
                  threads: int | None = None,
                  progress: Callable[[int, float], None] | None = None,
@@ -379,7 +394,7 @@ def fit_fidelity(*, params: Sequence[Parameter] = FIDELITY_PARAMETERS,
 def identifiability(fit: FidelityFit, cost_of: Callable, *,
                     params: Sequence[Parameter] = FIDELITY_PARAMETERS,
                     fixed: Mapping[str, object] = FIDELITY_FIXED, navigation: str = "ekf",
-                    replicates: int = REPLICATES, uturns: int = UTURNS,
+                    replicates: int = REPLICATES, uturns: int | None = UTURNS,
                     slice_levels: int = 6, boot: int = 400, seed: int = SEED,
                     threads: int | None = None) -> FidelityFit:
     """Cost slices and the linearised bootstrap over manoeuvres (module docstring)."""
@@ -433,8 +448,13 @@ def identifiability(fit: FidelityFit, cost_of: Callable, *,
         lo, hi = np.percentile(draws[:, i], [2.5, 97.5])
         intervals[p.key] = (round(float(_from_unit(p, float(lo))), 4),
                             round(float(_from_unit(p, float(hi))), 4))
+    slice_intervals = {}
+    for key, pts in slices.items():
+        near = [v for v, c in pts if c <= fit.cost + SLICE_DELTA]
+        slice_intervals[key] = (float(min(near)), float(max(near)))
     out = FidelityFit(**{**{f: getattr(fit, f) for f in fit.__dataclass_fields__},
-                         "slices": slices, "intervals": intervals})
+                         "slices": slices, "intervals": intervals,
+                         "slice_intervals": slice_intervals})
     out.__dict__["_z"] = z
     out.__dict__["_jacobian"] = J
     return out
@@ -492,17 +512,19 @@ def fidelity_toml(fit: FidelityFit) -> str:
         f"targets = {len(fit.targets)}",
         f"evaluations = {fit.evaluations}",
         f'method = "Latin hypercube ({LHS_POINTS}) then Nelder-Mead; EKF navigation, '
-        f'{REPLICATES} noise replicates x {UTURNS} U-turns per group"',
+        f'{REPLICATES} noise replicates of the paper\'s manoeuvres"',
         "",
     ]
     for section in sorted(tables):
         lines.append(f"[scenario.{section}]")
         lines += [f"{k} = {_toml_value(v)}" for k, v in tables[section].items()]
         lines.append("")
-    if fit.intervals:
-        lines.append("[intervals]")
-        lines += [f'"{k}" = [{lo!r}, {hi!r}]' for k, (lo, hi) in fit.intervals.items()]
-        lines.append("")
+    for name, table in (("intervals", fit.intervals),
+                        ("slice_intervals", fit.slice_intervals)):
+        if table:
+            lines.append(f"[{name}]")
+            lines += [f'"{k}" = [{lo!r}, {hi!r}]' for k, (lo, hi) in table.items()]
+            lines.append("")
     for t, r in zip(fit.targets, fit.residuals, strict=True):
         key = (t.metric, t.psi_a_deg, t.adaptation)
         lines += ["[[residuals]]", f'metric = "{t.metric}"', f"psi_a_deg = {t.psi_a_deg!r}",
@@ -538,15 +560,16 @@ def fidelity_markdown(fit: FidelityFit, params: Sequence[Parameter] = FIDELITY_P
         "",
         "## Parameters",
         "",
-        "| parameter | start | fitted | 95 % bootstrap interval | plausible range | unit | "
-        "meaning |",
-        "|---|---|---|---|---|---|---|",
+        "| parameter | start | fitted | 95 % bootstrap interval | slice interval (cost "
+        f"+{SLICE_DELTA:g}) | plausible range | unit | meaning |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for p in params:
         lo, hi = fit.intervals.get(p.key, (math.nan, math.nan))
+        slo, shi = fit.slice_intervals.get(p.key, (math.nan, math.nan))
         lines.append(f"| `{p.key}` | {p.default:g} | {fit.values[p.key]:.4g} | "
-                     f"[{lo:.3g}, {hi:.3g}] | [{p.lower:g}, {p.upper:g}] | {p.unit} | "
-                     f"{p.meaning} |")
+                     f"[{lo:.3g}, {hi:.3g}] | [{slo:.3g}, {shi:.3g}] | "
+                     f"[{p.lower:g}, {p.upper:g}] | {p.unit} | {p.meaning} |")
     lines += ["", "## Cost slices through the optimum", "",
               "Cost with one parameter moved across its range, the others at the fit.", ""]
     for p in params:
