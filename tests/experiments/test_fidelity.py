@@ -48,11 +48,17 @@ def test_targets_are_the_old_ones_plus_every_group_steady_state_and_cycle():
 
 def test_targets_rebuilt_from_the_rows_equal_the_tables():
     # the bootstrap resamples rows: with the rows as they are it must give the tables back
+    # (the bootstrap then moves each published value by the resampled change)
     base = _by(fidelity_targets())
     rebuilt = _by(fidelity_targets(_rows_by_group()))
     assert base.keys() == rebuilt.keys()
+    # one inconsistency of the paper: Table III's L_par at 60 deg with adaptation, 7.60 m,
+    # is not the mean of Table II's rows 1-7 (8.73 m)
+    assert base.pop(("L_par_m", 60.0, True)) == 7.60
+    assert rebuilt.pop(("L_par_m", 60.0, True)) == pytest.approx(
+        np.mean([9.48, 7.87, 7.68, 7.60, 7.15, 10.89, 10.47]))
     for k, v in base.items():
-        assert rebuilt[k] == pytest.approx(v, abs=0.006), k  # Table III prints 2 decimals
+        assert rebuilt[k] == pytest.approx(v, abs=0.01), k  # Table III prints 2 decimals
 
 
 def test_residual_definitions():

@@ -29,9 +29,10 @@ one and leaves the overshoot unmeasured; residual: the difference of the fractio
 The bell-path results are never used.
 
 Runs: the straight-line campaign (:func:`~usvgnc.experiments.trials.run_line_trials`,
-the paper's manoeuvres per group, :data:`UTURNS`) under EKF navigation with the default sensor noise, and
-:data:`REPLICATES` seeds (common random numbers: every evaluation sees the same noise, so
-the cost is a deterministic function of the parameters and the fit reproducible).
+the paper's manoeuvres per group, :data:`UTURNS`) under EKF navigation with the default
+sensor noise, and :data:`REPLICATES` seeds (common random numbers: every evaluation sees
+the same noise, so the cost is a deterministic function of the parameters and the fit
+reproducible).
 Search: a Latin hypercube of :data:`LHS_POINTS` points over the box (seeded), then
 Nelder-Mead from the best, never leaving the box (the delay rounded to whole steps).
 
@@ -427,6 +428,7 @@ def identifiability(fit: FidelityFit, cost_of: Callable, *,
         J[:, i] = (rp - rm) / max(zp[i] - zm[i], 1e-9)
     # bootstrap over the manoeuvres of the tables
     rows = _rows_by_group()
+    centre = {(t.metric, t.psi_a_deg, t.adaptation): t.paper for t in fidelity_targets(rows)}
     rng = np.random.default_rng(seed)
     lam = 1e-3 * float(np.trace(J.T @ J)) / len(params)
     A = J.T @ J + lam * np.eye(len(params))
@@ -438,8 +440,15 @@ def identifiability(fit: FidelityFit, cost_of: Callable, *,
             others = [r for r in rr if not math.isfinite(r["L_par_m"])]
             pick = rng.integers(0, len(uturns_rows), len(uturns_rows))
             sample[key] = others + [uturns_rows[k] for k in pick]
-        by = {(t.metric, t.psi_a_deg, t.adaptation): t for t in fidelity_targets(sample)}
-        tb = [by[(t.metric, t.psi_a_deg, t.adaptation)] for t in tgts]
+        by = {(t.metric, t.psi_a_deg, t.adaptation): t.paper
+              for t in fidelity_targets(sample)}
+        # the resampling moves each target by (resampled mean - mean of the rows), about
+        # the published value (Table III's L_par at 60 deg with adaptation, 7.60 m, is not
+        # the mean of Table II's rows, 8.73 m)
+        tb = [Target(t.metric, t.psi_a_deg, t.adaptation,
+                     t.paper + by[(t.metric, t.psi_a_deg, t.adaptation)]
+                     - centre[(t.metric, t.psi_a_deg, t.adaptation)], t.source)
+              for t in tgts]
         rb = residuals_of(fit.stats, tb)
         dz = -np.linalg.solve(A, J.T @ rb) + np.linalg.solve(A, J.T @ r0)
         draws[b] = np.clip(z + dz, 0.0, 1.0)
