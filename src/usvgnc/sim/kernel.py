@@ -24,7 +24,9 @@ Per step of ``dt``:
    (``u_c(t - d)``; before ``t = d`` the first command, the boat's state at ``t < 0``);
 4. the plant's actuator limits and dynamics;
 5. the plant's integration over ``dt`` with the actuators held (RK4 of eqs. 1, 5, 6 for
-   Charlie).
+   Charlie);
+6. with ``[environment]`` wind: the gusts' Gauss-Markov step and the wind's surge and yaw
+   accelerations (:mod:`usvgnc.sim.disturbance`, off by default).
 
 The single-vehicle simulator (:mod:`usvgnc.sim.simulate`) and the batched runner
 (:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step_owned` with
@@ -54,7 +56,14 @@ from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.mission import guidance_step
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
 from usvgnc.navigation.step import navigation_step_in_place, own_nav_state
-from usvgnc.vehicles.plant import plant_actuate, plant_columns, plant_inputs, plant_step
+from usvgnc.sim.disturbance import gust_step
+from usvgnc.vehicles.plant import (
+    plant_actuate,
+    plant_columns,
+    plant_disturb,
+    plant_inputs,
+    plant_step,
+)
 
 __all__ = [
     "COLUMNS",
@@ -133,6 +142,7 @@ class SimParams(NamedTuple):
     degraded_action: int
     degraded_u: float
     delay_steps: int
+    disturbance: object
 
 
 class SimState(NamedTuple):
@@ -151,6 +161,9 @@ class SimState(NamedTuple):
     psi_hold: float
     cmds_a: tuple
     cmds_b: tuple
+    gust_u: float
+    gust_r: float
+    gust_rng: float
 
 
 NO_COMMANDS = (0.0,) * DELAY_SLOTS
@@ -228,7 +241,7 @@ def own_navigation(st):
     :func:`closed_loop_step_owned`)."""
     return SimState(st.veh, st.gui, st.integral_u, st.integral_r, st.u_ref, st.r_ref,
                     st.err, st.step, own_nav_state(st.nav), st.degraded, st.psi_hold,
-                    st.cmds_a, st.cmds_b)
+                    st.cmds_a, st.cmds_b, st.gust_u, st.gust_r, st.gust_rng)
 
 
 @kernel
@@ -300,8 +313,15 @@ def after_navigation(sp, path, st, nav_state, nav, truth):
         _gps_age(sp, nav_state), degraded_flag, n_diff,
     )
     veh = plant_step(sp.vehicle, veh, sp.current_n, sp.current_e, sp.dt)
+    dp = sp.disturbance
+    g_u = st.gust_u
+    g_r = st.gust_r
+    rng = st.gust_rng
+    if dp.on:
+        veh = plant_disturb(sp.vehicle, veh, dp.surge_mean + g_u, dp.yaw_mean + g_r, sp.dt)
+        g_u, g_r, rng = gust_step(dp, g_u, g_r, rng, sp.dt)
     new = SimState(veh, gui, integral_u, integral_r, u_ref, r_ref, err, st.step + 1,
-                   nav_state, degraded, psi_hold, cmds_a, cmds_b)
+                   nav_state, degraded, psi_hold, cmds_a, cmds_b, g_u, g_r, rng)
     return new, record
 
 

@@ -464,12 +464,36 @@ class GeoSection(_Section):
     origin: LatLon | None = Field(None, description="[lat, lon] of the local NED origin (deg)")
 
 
+class EnvironmentSection(_Section):
+    """``[environment]``: wind on the hull as the surge and yaw accelerations it adds to the
+    manoeuvring model, steady plus first-order Gauss-Markov gusts
+    (:mod:`usvgnc.sim.disturbance`); all zero (the default): no wind. For Charlie (300 kg,
+    2.4 m) 0.01 m/s^2 of surge is about 3 N of drag and 1 deg/s^2 of yaw the moment that
+    turns it at 1-2 deg/s against its yaw damping."""
+
+    wind_surge_m_s2: float = Field(0.0, ge=-0.2, le=0.2,
+                                   description="steady surge acceleration of the wind "
+                                               "(m/s^2; negative: drag), -0.2 to 0.2")
+    wind_yaw_deg_s2: float = Field(0.0, ge=-5, le=5,
+                                   description="steady yaw acceleration of the wind moment "
+                                               "(deg/s^2, positive to starboard), -5 to 5")
+    gust_surge_sigma_m_s2: float = Field(0.0, ge=0, le=0.2,
+                                         description="surge gust standard deviation (m/s^2),"
+                                                     " 0 to 0.2")
+    gust_yaw_sigma_deg_s2: float = Field(0.0, ge=0, le=5,
+                                         description="yaw gust standard deviation "
+                                                     "(deg/s^2), 0 to 5")
+    gust_tau_s: float = Field(10.0, ge=0.5, le=600,
+                              description="gust correlation time (s), 0.5 to 600")
+
+
 class Scenario(_Section):
     """A whole scenario file."""
 
     vehicle: VehicleSection = VehicleSection()
     initial: InitialSection = InitialSection()
     current: CurrentSection = CurrentSection()
+    environment: EnvironmentSection = EnvironmentSection()
     path: PathSection
     guidance: GuidanceSection = GuidanceSection()
     speed: SpeedSection = SpeedSection()

@@ -38,6 +38,7 @@ from usvgnc.guidance.speed import SpeedParams
 from usvgnc.navigation.sensors import SensorParams, draw_sensor_noise
 from usvgnc.navigation.step import initial_nav_state, make_nav_params
 from usvgnc.paths.core import Path
+from usvgnc.sim.disturbance import DisturbanceParams, initial_gusts
 from usvgnc.sim.kernel import (
     COLUMNS,
     DEGRADED_HOLD,
@@ -165,6 +166,15 @@ def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
     return nav_params, noise
 
 
+def disturbance_params(e) -> DisturbanceParams:
+    """The SI record of an ``[environment]`` table (wind and gusts)."""
+    on = any(v != 0.0 for v in (e.wind_surge_m_s2, e.wind_yaw_deg_s2, e.gust_surge_sigma_m_s2,
+                                e.gust_yaw_sigma_deg_s2))
+    return DisturbanceParams(on, e.wind_surge_m_s2, math.radians(e.wind_yaw_deg_s2),
+                             e.gust_surge_sigma_m_s2, math.radians(e.gust_yaw_sigma_deg_s2),
+                             e.gust_tau_s)
+
+
 def speed_params(s) -> SpeedParams:
     """The SI record of a ``[speed]`` table (eqs. 10-11)."""
     return SpeedParams(s.u_bar, s.u_min, s.u_max, math.radians(s.r_sat_deg_s), s.k_u,
@@ -204,7 +214,8 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
                    sc.current.north, sc.current.east, dt, every, nav_params,
                    NAV_EKF if nv.mode == "ekf" else NAV_IDEAL, nv.gps_timeout_s,
                    DEGRADED_STOP if nv.degraded_action == "stop" else DEGRADED_HOLD,
-                   nv.degraded_speed, round(sc.control.delay_s / dt))
+                   nv.degraded_speed, round(sc.control.delay_s / dt),
+                   disturbance_params(sc.environment))
     return sp, path, initial_state(sc, path, vp, law, nav_params), noise
 
 
@@ -231,8 +242,9 @@ def initial_state(sc: Scenario, path: Path, vp, law, nav_params) -> SimState:
     gui = initial_guidance_state(law, path.project(x, y))
     nav = initial_nav_state(nav_params, x, y, psi, ini.u) if sc.navigation.mode == "ekf" \
         else _idle_nav_state(nav_params)
+    g_u, g_r, rng = initial_gusts(disturbance_params(sc.environment), sc.simulation.seed)
     return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0, nav, False, psi,
-                    NO_COMMANDS, NO_COMMANDS)
+                    NO_COMMANDS, NO_COMMANDS, g_u, g_r, rng)
 
 
 @functools.lru_cache(maxsize=64)

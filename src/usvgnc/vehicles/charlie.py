@@ -313,6 +313,13 @@ def charlie_columns(p, st):
 
 
 @kernel
+def charlie_disturb(p, st, a_u, a_r, dt):
+    """The contract's disturbance call: ``u + a_u dt``, ``r + a_r dt``."""
+    return VehicleState(st.x, st.y, st.psi, st.u + a_u * dt, st.v, st.r + a_r * dt, st.delta,
+                        st.n)
+
+
+@kernel
 def charlie_actuate(p, st, n_cmd, delta_cmd, dt):
     """The contract's actuator call: :func:`actuator_step` with the commands ``(n, delta)``."""
     return actuator_step(p, st, delta_cmd, n_cmd, dt)
@@ -448,6 +455,6 @@ CHARLIE = register_plant(
                   "I-III (docs/charlie-model.md, docs/calibration.md)",
     ),
     step=charlie_rk4_step, actuate=charlie_actuate, inputs=charlie_inputs,
-    columns=charlie_columns,
+    columns=charlie_columns, disturb=charlie_disturb,
     model=(surge_acceleration, surge_acceleration_du, yaw_acceleration, yaw_acceleration_dr),
 )

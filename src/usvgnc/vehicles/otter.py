@@ -513,6 +513,13 @@ def _lag(n, cmd, n_min, n_max, gain):
 
 
 @kernel
+def otter_disturb(vp, veh, a_u, a_r, dt):
+    """The contract's disturbance call: ``u + a_u dt``, ``r + a_r dt``."""
+    return OtterState(veh.x, veh.y, veh.psi, veh.u + a_u * dt, veh.v, veh.r + a_r * dt,
+                      veh.n_port, veh.n_stbd)
+
+
+@kernel
 def otter_actuate(vp, veh, cmd_port, cmd_stbd, dt):
     """Propeller dynamics over ``dt`` (s): ``T_n n' = n_cmd - n``, command held, solved
     exactly, ``n(t + dt) = n + (c - n) (1 - exp(-dt / T_n))`` with the command ``c``
@@ -651,5 +658,6 @@ OTTER = register_plant(
                   "(docs/otter-model.md)",
     ),
     step=otter_rk4_step, actuate=otter_actuate, inputs=otter_inputs, columns=otter_columns,
+    disturb=otter_disturb,
     model=(surge_acceleration, surge_acceleration_du, yaw_acceleration, yaw_acceleration_dr),
 )

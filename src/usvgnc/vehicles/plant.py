@@ -16,6 +16,10 @@ live one layer up, in :mod:`usvgnc.control.contract` (they are designed on its m
 - ``plant_actuate(vp, veh, cmd_a, cmd_b, dt) -> veh``: actuator limits and dynamics.
 - ``plant_step(vp, veh, current_n, current_e, dt) -> veh``: the rigid body over ``dt``
   with the actuators held, in a constant current (m/s north, east).
+- ``plant_disturb(vp, veh, a_u, a_r, dt) -> veh``: the state with the surge and yaw
+  rate moved by the accelerations ``a_u`` (m/s^2) and ``a_r`` (rad/s^2) of an external
+  disturbance over ``dt`` (wind, :mod:`usvgnc.sim.disturbance`): ``u + a_u dt``,
+  ``r + a_r dt``.
 - ``plant_inputs(vp, veh) -> (a, b)``: the actuator pair as the manoeuvring model takes
   it (the EKF's process model is driven by it).
 - ``plant_columns(vp, veh) -> (n, delta, n_diff)``: the trajectory's actuator columns:
@@ -45,6 +49,7 @@ __all__ = [
     "PlantSpec",
     "plant_actuate",
     "plant_columns",
+    "plant_disturb",
     "plant_inputs",
     "plant_step",
     "register_plant",
@@ -59,6 +64,9 @@ plant_actuate = dispatched(
 plant_step = dispatched(
     "plant_step", ("vp", "veh", "current_n", "current_e", "dt"),
     "Rigid-body state over ``dt`` with the actuators held.")
+plant_disturb = dispatched(
+    "plant_disturb", ("vp", "veh", "a_u", "a_r", "dt"),
+    "The state with surge and yaw rate moved by external accelerations over ``dt``.")
 plant_inputs = dispatched(
     "plant_inputs", ("vp", "veh"), "The actuator pair the manoeuvring model takes.")
 plant_columns = dispatched(
@@ -113,7 +121,8 @@ PLANTS: dict[str, PlantSpec] = {}
 """Registered plants by name, in registration order."""
 
 
-def register_plant(spec: PlantSpec, *, step, actuate, inputs, columns, model) -> PlantSpec:
+def register_plant(spec: PlantSpec, *, step, actuate, inputs, columns, model,
+                   disturb) -> PlantSpec:
     """Register ``spec`` with its kernels (see the module docstring).
 
     ``model`` is a tuple ``(surge_acceleration, surge_acceleration_du, yaw_acceleration,
@@ -126,6 +135,7 @@ def register_plant(spec: PlantSpec, *, step, actuate, inputs, columns, model) ->
     plant_actuate.register(spec.params_type, actuate)
     plant_inputs.register(spec.params_type, inputs)
     plant_columns.register(spec.params_type, columns)
+    plant_disturb.register(spec.params_type, disturb)
     for fn, impl in zip((surge_acceleration, surge_acceleration_du, yaw_acceleration,
                          yaw_acceleration_dr), model, strict=True):
         fn.register(spec.model_type, impl)
