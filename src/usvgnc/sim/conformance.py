@@ -38,6 +38,7 @@ from usvgnc.vehicles.plant import (
     PlantSpec,
     plant_actuate,
     plant_columns,
+    plant_disturb,
     plant_inputs,
     plant_step,
     surge_acceleration,
@@ -262,6 +263,12 @@ def _plant_kernels(problems, where, vp, cp, veh, cn, ce, u_ref, r_ref):
         problems.append(f"{where}: a kernel changed the state's type")
     if repr(plant_step(vp, act, cn, ce, _DT)) != repr(nxt):
         problems.append(f"{where}: plant_step is not deterministic")
+    dist = plant_disturb(vp, nxt, 0.01, 0.002, _DT)
+    if type(dist) is not type(veh) or not _finite_leaves(dist) or not (
+            math.isclose(dist.u, nxt.u + 0.01 * _DT, abs_tol=1e-12)
+            and math.isclose(dist.r, nxt.r + 0.002 * _DT, abs_tol=1e-12)
+            and (dist.x, dist.y, dist.psi, dist.v) == (nxt.x, nxt.y, nxt.psi, nxt.v)):
+        problems.append(f"{where}: plant_disturb -> {dist!r} is not u + a_u dt, r + a_r dt")
     a, b = plant_inputs(vp, act)
     model = vp.model
     for name, value in (("surge_acceleration", surge_acceleration(model, veh.u, a, b)),
