@@ -7,7 +7,7 @@ import pytest
 from usvgnc.errors import ConfigError
 from usvgnc.experiments.batch import run_batch
 from usvgnc.metrics import run_metrics
-from usvgnc.sim.kernel import DELAY_SLOTS, NO_COMMANDS, SimState, delayed_commands
+from usvgnc.sim.kernel import DELAY_SLOTS, NO_COMMANDS, delayed_commands
 from usvgnc.sim.scenario import parse_scenario
 from usvgnc.sim.simulate import build_sim, simulate
 
@@ -29,7 +29,7 @@ def _push_series(k: int, a: np.ndarray, b: np.ndarray):
     for j in range(a.size):
         ca, cb, la, lb = delayed_commands(sp, st, a[j], b[j])
         out[j] = ca, cb
-        st = SimState(*st[:7], st.step + 1, *st[8:11], la, lb)
+        st = st._replace(step=st.step + 1, cmds_a=la, cmds_b=lb)
     return out
 
 
