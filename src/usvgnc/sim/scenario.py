@@ -56,7 +56,7 @@ from usvgnc.navigation.ekf import ekf_params_from_vehicle
 from usvgnc.paths import builders
 from usvgnc.paths.core import Path
 from usvgnc.paths.io import load_path_file
-from usvgnc.sim.kernel import COLUMNS
+from usvgnc.sim.kernel import COLUMNS, DELAY_SLOTS
 from usvgnc.vehicles import PLANTS
 from usvgnc.vehicles.plant import surge_acceleration_du, yaw_acceleration_dr
 
@@ -316,10 +316,16 @@ class ControlSection(_Section):
                                                                   "ratio, 0.1 to 10")
     yaw_rate_limit_deg_s: float | None = Field(None, ge=0.1, le=90,
                                                description="|r*| limit (deg/s), 0.1 to 90")
+    delay_s: float = Field(0.0, ge=0, le=1.5,
+                           description="transport delay from the controllers to the "
+                                       "actuators (computation, radio links; s), 0 to 1.5, "
+                                       "a whole number of steps dt, at most "
+                                       f"{DELAY_SLOTS - 1} steps")
 
     def design(self, default):
         """``default`` (a plant's :class:`~usvgnc.control.ControlDesign`) with these keys."""
-        over = {k: v for k, v in self.model_dump().items() if v is not None}
+        over = {k: v for k, v in self.model_dump().items()
+                if v is not None and k != "delay_s"}
         if "yaw_rate_limit_deg_s" in over:
             over["r_ref_max"] = math.radians(over.pop("yaw_rate_limit_deg_s"))
         return default._replace(**over)
@@ -356,6 +362,11 @@ class FilterSection(_Section):
                                                               "(m^2/s^3), 1e-12 to 1")
     gate_prob: float = Field(0.999, ge=0.5, le=0.999999,
                              description="chi-square gate probability, 0.5 to 0.999999")
+    leeway: bool = Field(True, description="model the vehicle's leeway v_r = -k_v u_r r "
+                                           "in the process model when [vehicle] sway is on")
+    compensate_gps_latency: bool = Field(
+        True, description="compensate the GPS latency (navigation.gps_latency_s) in the "
+                          "measurement model; false: the fix is taken as current")
 
 
 class NavigationSection(_Section):
@@ -453,12 +464,36 @@ class GeoSection(_Section):
     origin: LatLon | None = Field(None, description="[lat, lon] of the local NED origin (deg)")
 
 
+class EnvironmentSection(_Section):
+    """``[environment]``: wind on the hull as the surge and yaw accelerations it adds to the
+    manoeuvring model, steady plus first-order Gauss-Markov gusts
+    (:mod:`usvgnc.sim.disturbance`); all zero (the default): no wind. For Charlie (300 kg,
+    2.4 m) 0.01 m/s^2 of surge is about 3 N of drag and 1 deg/s^2 of yaw the moment that
+    turns it at 1-2 deg/s against its yaw damping."""
+
+    wind_surge_m_s2: float = Field(0.0, ge=-0.2, le=0.2,
+                                   description="steady surge acceleration of the wind "
+                                               "(m/s^2; negative: drag), -0.2 to 0.2")
+    wind_yaw_deg_s2: float = Field(0.0, ge=-5, le=5,
+                                   description="steady yaw acceleration of the wind moment "
+                                               "(deg/s^2, positive to starboard), -5 to 5")
+    gust_surge_sigma_m_s2: float = Field(0.0, ge=0, le=0.2,
+                                         description="surge gust standard deviation (m/s^2),"
+                                                     " 0 to 0.2")
+    gust_yaw_sigma_deg_s2: float = Field(0.0, ge=0, le=5,
+                                         description="yaw gust standard deviation "
+                                                     "(deg/s^2), 0 to 5")
+    gust_tau_s: float = Field(10.0, ge=0.5, le=600,
+                              description="gust correlation time (s), 0.5 to 600")
+
+
 class Scenario(_Section):
     """A whole scenario file."""
 
     vehicle: VehicleSection = VehicleSection()
     initial: InitialSection = InitialSection()
     current: CurrentSection = CurrentSection()
+    environment: EnvironmentSection = EnvironmentSection()
     path: PathSection
     guidance: GuidanceSection = GuidanceSection()
     speed: SpeedSection = SpeedSection()
@@ -560,7 +595,8 @@ def check_scenario(sc: Scenario) -> tuple[str, str] | None:
         return f"vehicle.params.{problem[0]}", problem[1]
     top_speed = getattr(overrides, "top_speed", None)
     top = top_speed(vp) if top_speed is not None else math.inf
-    for check in (_current_problem, _step_problem, _tracking_problem, _loop_problem):
+    for check in (_current_problem, _step_problem, _delay_problem, _tracking_problem,
+                  _loop_problem):
         problem = check(sc, vp, top)
         if problem is not None:
             return problem
@@ -608,6 +644,25 @@ def _step_problem(sc: Scenario, vp, top: float):
             f"{RK4_STABLE_STEP / rate:.3g} s")
     if sc.navigation.mode == "ekf":
         return _filter_problem(sc, vp, u, r)
+    return None
+
+
+def _delay_problem(sc: Scenario, vp, top: float):
+    """A transport delay is a whole number of steps ``dt``, at most the delay line's
+    (``DELAY_SLOTS - 1`` steps, :mod:`usvgnc.sim.kernel`)."""
+    delay = sc.control.delay_s
+    if delay <= 0.0:
+        return None
+    dt = sc.simulation.dt
+    steps = delay / dt
+    key = "control.delay_s"
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        return key, (f"delay_s = {delay:g} s is not a whole number of steps dt = {dt:g} s "
+                     f"({steps:.4g} steps): the command delay line shifts by whole steps")
+    if round(steps) > DELAY_SLOTS - 1:
+        return key, (f"delay_s = {delay:g} s is {round(steps)} steps of dt = {dt:g} s, more "
+                     f"than the {DELAY_SLOTS - 1} the delay line holds; use dt >= "
+                     f"{delay / (DELAY_SLOTS - 1):.3g} s or a shorter delay")
     return None
 
 
