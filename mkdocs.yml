@@ -18,6 +18,7 @@ nav:
       - Charlie model: charlie-model.md
       - Charlie calibration: calibration.md
       - Lag and leeway (fidelity): fidelity.md
+      - Fidelity fit, as calibrated: fidelity-fit.md
       - Otter model: otter-model.md
       - Navigation: navigation.md
   - API reference: api.md
