@@ -57,6 +57,7 @@ __all__ = [
     "calibration_toml",
     "evaluate",
     "load_calibrated",
+    "scenario_overrides",
     "targets",
     "vehicle_from_overrides",
 ]
@@ -377,10 +378,17 @@ def _nan_safe(v: float) -> str:
 def load_calibrated(text: str | None = None) -> dict[str, object]:
     """The fitted overrides (dotted keys) from ``charlie_calibrated.toml`` (the copy
     shipped with the package unless ``text`` is given)."""
+    return scenario_overrides("charlie_calibrated.toml", text)
+
+
+def scenario_overrides(data_file: str, text: str | None = None) -> dict[str, object]:
+    """The ``[scenario]`` table of a parameter-set file as dotted overrides
+    (``{"control.omega_r": 0.2, ...}``): of ``text``, or of the package's own
+    ``usvgnc/data/<data_file>``."""
     if text is None:
         from importlib import resources
 
-        text = resources.files("usvgnc").joinpath("data", "charlie_calibrated.toml") \
+        text = resources.files("usvgnc").joinpath("data", data_file) \
             .read_text(encoding="utf-8")
     data = tomllib.loads(text)["scenario"]
     out: dict[str, object] = {}

@@ -52,7 +52,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
@@ -69,6 +68,7 @@ from usvgnc.experiments.calibrate import (
     _num,
     _to_unit,
     residual,
+    scenario_overrides,
     targets,
 )
 from usvgnc.experiments.reproduce import REFERENCE_FILES, load_reference
@@ -472,23 +472,7 @@ def identifiability(fit: FidelityFit, cost_of: Callable, *,
 def load_fidelity(text: str | None = None) -> dict[str, object]:
     """The adopted fidelity set (dotted overrides) from ``charlie_fidelity.toml`` (the copy
     shipped with the package unless ``text`` is given)."""
-    if text is None:
-        from importlib import resources
-
-        text = resources.files("usvgnc").joinpath("data", "charlie_fidelity.toml") \
-            .read_text(encoding="utf-8")
-    data = tomllib.loads(text)["scenario"]
-    out: dict[str, object] = {}
-
-    def walk(node: Mapping, prefix: str) -> None:
-        for k, v in node.items():
-            if isinstance(v, Mapping):
-                walk(v, f"{prefix}{k}.")
-            else:
-                out[f"{prefix}{k}"] = v
-
-    walk(data, "")
-    return out
+    return scenario_overrides("charlie_fidelity.toml", text)
 
 
 def _toml_value(v) -> str:
