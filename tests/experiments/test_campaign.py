@@ -592,3 +592,27 @@ def test_ray_engine_equals_local(tmp_path):
     run_campaign(campaign, tmp_path / "local", chunk_size=4)
     run_campaign(campaign, tmp_path / "ray", engine="ray", workers=2, chunk_size=4)
     pd.testing.assert_frame_equal(read_runs(tmp_path / "ray"), read_runs(tmp_path / "local"))
+
+
+def test_a_run_that_left_physics_is_flagged_counted_and_named(tmp_path, monkeypatch):
+    from usvgnc.metrics.basic import RunAccumulator
+
+    real = batch.accumulate_batch
+    t_fault = RunAccumulator._fields.index("t_fault")
+
+    def accumulate_batch(built, *args, **kwargs):
+        rows = real(built, *args, **kwargs)
+        if len(built) > 3:  # the first chunk of the automatic size is one run
+            rows[3, t_fault] = 5.0  # as the accumulator flags a NaN state at t = 5 s
+        return rows
+
+    monkeypatch.setattr(batch, "accumulate_batch", accumulate_batch)
+    out = tmp_path / "out"
+    res = invoke(write(tmp_path), "--out", out, "--chunk-size", "24")
+    assert res.exit_code == 0, res.output
+    runs = read_runs(out)
+    flagged = runs.loc[runs["fault_t_s"].notna(), "run_id"].tolist()
+    assert flagged == [3] and runs["fault_t_s"].notna().sum() == 1
+    assert ("warning: 1 run left physics (first: run 3; fault_t_s in runs.parquet): their "
+            "metrics are not to be trusted") in res.stderr
+    assert "- **1 run left physics**" in (out / "summary.md").read_text()
