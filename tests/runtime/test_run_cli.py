@@ -3,14 +3,17 @@ live view shows what an operator needs."""
 
 from __future__ import annotations
 
+import pytest
 from fake_autopilot import WAYPOINTS
 from mavlink_peers import free_port
 from typer.testing import CliRunner
 
 from usvgnc.cli.main import app
 from usvgnc.cli.run import status_table
+from usvgnc.errors import ConfigError
 from usvgnc.runtime.bench import InProcessVehicle
 from usvgnc.runtime.config import parse_run_config
+from usvgnc.runtime.core import mission_path
 from usvgnc.runtime.loop import Runtime
 
 
@@ -69,3 +72,17 @@ def test_a_bad_link_url_is_one_line_exit_2(tmp_path):
     assert res.output.strip().splitlines()[-1] == (
         f"error: {cfg}: link.mavlink udpin:127.0.0.1:99999: port must be an integer in "
         "1..65535 (got '99999')")
+
+
+def test_a_loop_on_an_open_mission_is_refused_before_anything_is_commanded():
+    open_line = [(44.400, 8.930), (44.402, 8.930), (44.402, 8.932)]
+    closed = [*open_line, open_line[0]]
+    for legs in (0, 2):
+        cfg = parse_run_config({"mission": {"source": "vehicle", "end": "loop",
+                                            "legs": legs}}, "run.toml")
+        with pytest.raises(ConfigError, match=r"^run\.toml: mission\.end: end = 'loop' on an "
+                                              r"open path"):
+            mission_path(cfg, None, "run.toml", open_line)
+        assert mission_path(cfg, None, "run.toml", closed).closed
+    once = parse_run_config({"mission": {"source": "vehicle", "end": "loop", "legs": 1}}, "r")
+    assert not mission_path(once, None, "r", open_line).closed  # one traversal: no restart
