@@ -57,7 +57,9 @@ __all__ = [
     "calibration_toml",
     "evaluate",
     "load_calibrated",
+    "residuals_toml",
     "scenario_overrides",
+    "scenario_tables_toml",
     "targets",
     "vehicle_from_overrides",
 ]
@@ -337,13 +339,40 @@ def _toml_value(v) -> str:
     return f'"{v}"'
 
 
+def scenario_tables_toml(values: Mapping[str, object]) -> list[str]:
+    """``[scenario.<section>]`` tables of dotted overrides (``{"control.omega_r": 0.2}``),
+    as TOML lines, sections sorted."""
+    tables: dict[str, dict[str, object]] = {}
+    for key, value in values.items():
+        section, _, name = key.rpartition(".")
+        tables.setdefault(section, {})[name] = value
+    lines = []
+    for section in sorted(tables):
+        lines.append(f"[scenario.{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in tables[section].items()]
+        lines.append("")
+    return lines
+
+
+def residuals_toml(targets: Sequence[Target], residuals: Sequence[float],
+                   **columns: Mapping[tuple, float]) -> list[str]:
+    """One ``[[residuals]]`` table per target, as TOML lines: the target, then each of
+    ``columns`` (name -> its value by ``(metric, psi_a_deg, adaptation)``, NaN where
+    missing), then the residual and the source."""
+    lines = []
+    for t, r in zip(targets, residuals, strict=True):
+        key = (t.metric, t.psi_a_deg, t.adaptation)
+        lines += ["[[residuals]]", f'metric = "{t.metric}"', f"psi_a_deg = {t.psi_a_deg!r}",
+                  f"adaptation = {_toml_value(t.adaptation)}", f"paper = {t.paper!r}",
+                  *(f"{name} = {_nan_safe(by_key.get(key, math.nan))}"
+                    for name, by_key in columns.items()),
+                  f"residual = {r!r}", f'source = "{t.source}"', ""]
+    return lines
+
+
 def calibration_toml(cal: Calibration) -> str:
     """The fitted set as TOML: ``[scenario...]`` is a scenario fragment (dotted keys of
     :data:`PARAMETERS`), ``[fit]`` the cost and method, ``[[residuals]]`` one per target."""
-    tables: dict[str, dict[str, object]] = {}
-    for key, value in cal.values.items():
-        section, _, name = key.rpartition(".")
-        tables.setdefault(section, {})[name] = value
     lines = [
         "# Charlie parameters fitted to the paper's straight-line trials (Tables I-III)",
         "# by usvgnc.experiments.calibrate (scripts/calibrate.py). Adopted as the default",
@@ -356,18 +385,9 @@ def calibration_toml(cal: Calibration) -> str:
         f"evaluations = {cal.evaluations}",
         'method = "5-level grid over the bounded box, then Nelder-Mead; ideal navigation"',
         "",
+        *scenario_tables_toml(cal.values),
+        *residuals_toml(cal.targets, cal.residuals, fitted=cal.fitted, default=cal.default),
     ]
-    for section in sorted(tables):
-        lines.append(f"[scenario.{section}]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in tables[section].items()]
-        lines.append("")
-    for t, r in zip(cal.targets, cal.residuals, strict=True):
-        key = (t.metric, t.psi_a_deg, t.adaptation)
-        lines += ["[[residuals]]", f'metric = "{t.metric}"', f"psi_a_deg = {t.psi_a_deg!r}",
-                  f"adaptation = {_toml_value(t.adaptation)}", f"paper = {t.paper!r}",
-                  f"fitted = {_nan_safe(cal.fitted[key])}",
-                  f"default = {_nan_safe(cal.default[key])}",
-                  f"residual = {r!r}", f'source = "{t.source}"', ""]
     return "\n".join(lines)
 
 

@@ -64,11 +64,14 @@ from usvgnc.experiments.calibrate import (
     MISSING_RESIDUAL,
     Parameter,
     Target,
+    _f,
     _from_unit,
     _num,
     _to_unit,
     residual,
+    residuals_toml,
     scenario_overrides,
+    scenario_tables_toml,
     targets,
 )
 from usvgnc.experiments.reproduce import REFERENCE_FILES, load_reference
@@ -475,23 +478,9 @@ def load_fidelity(text: str | None = None) -> dict[str, object]:
     return scenario_overrides("charlie_fidelity.toml", text)
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, int):
-        return str(v)
-    return f'"{v}"'
-
-
 def fidelity_toml(fit: FidelityFit) -> str:
     """The fitted set: ``[scenario...]`` a scenario fragment, ``[fit]``, ``[intervals]``,
     ``[[residuals]]``."""
-    tables: dict[str, dict[str, object]] = {}
-    for key, value in fit.values.items():
-        section, _, name = key.rpartition(".")
-        tables.setdefault(section, {})[name] = value
     lines = [
         "# Charlie with lag and leeway, fitted to all of the paper's Tables I-III under EKF",
         "# navigation by usvgnc.experiments.fidelity (scripts/calibrate_fidelity.py).",
@@ -508,32 +497,16 @@ def fidelity_toml(fit: FidelityFit) -> str:
         f'{REPLICATES} noise replicates of the paper\'s manoeuvres"',
         "",
     ]
-    for section in sorted(tables):
-        lines.append(f"[scenario.{section}]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in tables[section].items()]
-        lines.append("")
+    lines += scenario_tables_toml(fit.values)
     for name, table in (("intervals", fit.intervals),
                         ("slice_intervals", fit.slice_intervals)):
         if table:
             lines.append(f"[{name}]")
             lines += [f'"{k}" = [{lo!r}, {hi!r}]' for k, (lo, hi) in table.items()]
             lines.append("")
-    for t, r in zip(fit.targets, fit.residuals, strict=True):
-        key = (t.metric, t.psi_a_deg, t.adaptation)
-        lines += ["[[residuals]]", f'metric = "{t.metric}"', f"psi_a_deg = {t.psi_a_deg!r}",
-                  f"adaptation = {_toml_value(t.adaptation)}", f"paper = {t.paper!r}",
-                  f"fitted = {_nan(fit.stats.get(key, math.nan))}",
-                  f"start = {_nan(fit.start_stats.get(key, math.nan))}",
-                  f"residual = {r!r}", f'source = "{t.source}"', ""]
+    lines += residuals_toml(fit.targets, fit.residuals, fitted=fit.stats,
+                            start=fit.start_stats)
     return "\n".join(lines)
-
-
-def _nan(v: float) -> str:
-    return "nan" if not math.isfinite(v) else repr(round(float(v), 6))
-
-
-def _f(v: float, d: int = 2) -> str:
-    return "–" if not math.isfinite(v) else f"{v:.{d}f}"
 
 
 def fidelity_markdown(fit: FidelityFit, params: Sequence[Parameter] = FIDELITY_PARAMETERS

@@ -43,6 +43,7 @@ from usvgnc._validation import STRICT
 from usvgnc.guidance.frenet import U_COURSE_MIN, frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
 from usvgnc.guidance.law import LawSpec, register_law
+from usvgnc.guidance.los import LookaheadM, TrackingGain
 
 __all__ = ["ILOS", "IlosParams", "IlosSection", "IlosState", "ilos_initial_state",
            "ilos_step"]
@@ -125,15 +126,12 @@ class IlosSection(BaseModel):
 
     model_config = STRICT
 
-    lookahead_m: float = Field(10.0, gt=0, le=1000,
-                               description="m, lookahead distance Delta, up to 1000")
+    lookahead_m: LookaheadM = 10.0
     sigma_m_s: float = Field(0.1, ge=1e-4, le=10,
                              description="m/s, integral gain sigma, 1e-4 to 10")
     k_psi: float = Field(0.4, ge=0.01, le=10,
                          description="1/s, heading-to-yaw-rate gain, 0.01 to 10")
-    k_s: float = Field(1.0, ge=0.01, le=100,
-                       description="1/s, closest-point tracking gain, 0.01 to 100 (k_s / "
-                                   "guidance.rate_hz <= 1)")
+    k_s: TrackingGain = 1.0
     crab_max_deg: float = Field(45.0, ge=1, le=80,
                                 description="anti-windup: largest crab angle the integral "
                                             "commands (deg), 1 to 80")

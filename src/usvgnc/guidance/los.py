@@ -35,7 +35,7 @@ what ILOS and ALOS remove. Linearised about the path with a first-order angle lo
 """
 
 import math
-from typing import Literal, NamedTuple
+from typing import Annotated, Literal, NamedTuple
 
 from pydantic import BaseModel, Field
 
@@ -45,7 +45,8 @@ from usvgnc.guidance.frenet import frenet_errors, tracking_rate
 from usvgnc.guidance.heading import yaw_rate_for_angle
 from usvgnc.guidance.law import LawSpec, NoState, register_law
 
-__all__ = ["LOS", "LosParams", "LosSection", "los_initial_state", "los_step"]
+__all__ = ["LOS", "LookaheadM", "LosParams", "LosSection", "TrackingGain", "los_initial_state",
+           "los_step"]
 
 
 class LosParams(NamedTuple):
@@ -95,6 +96,16 @@ def los_initial_state(params):
     return NoState()
 
 
+LookaheadM = Annotated[float, Field(gt=0, le=1000,
+                                    description="m, lookahead distance Delta, up to 1000")]
+"""The lookahead key of the LOS family (this law, ILOS, ALOS)."""
+
+TrackingGain = Annotated[float, Field(ge=0.01, le=100, description=(
+    "1/s, closest-point tracking gain, 0.01 to 100 (k_s / guidance.rate_hz <= 1)"))]
+"""The closest-point tracking gain ``k_s`` of the LOS family
+(:func:`~usvgnc.guidance.frenet.tracking_rate`)."""
+
+
 class LosSection(BaseModel):
     """``[guidance.los]``: lookahead-based line-of-sight (Breivik & Fossen; Fossen 2021).
 
@@ -109,13 +120,10 @@ class LosSection(BaseModel):
 
     form: Literal["course", "heading"] = Field(
         "course", description="steer the course over ground or the heading")
-    lookahead_m: float = Field(10.0, gt=0, le=1000,
-                               description="m, lookahead distance Delta, up to 1000")
+    lookahead_m: LookaheadM = 10.0
     k_psi: float = Field(0.4, ge=0.01, le=10,
                          description="1/s, angle-to-yaw-rate gain, 0.01 to 10")
-    k_s: float = Field(1.0, ge=0.01, le=100,
-                       description="1/s, closest-point tracking gain, 0.01 to 100 (k_s / "
-                                   "guidance.rate_hz <= 1)")
+    k_s: TrackingGain = 1.0
 
     def to_params(self) -> LosParams:
         """The SI parameter record."""

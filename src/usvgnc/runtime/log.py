@@ -840,8 +840,7 @@ def write_simulation_log(file: str | os.PathLike, trajectory: pd.DataFrame,
     """
     with staged_simulation_log(file, trajectory, scenario, path, source=source,
                                origin=origin, start_unix_s=start_unix_s) as out:
-        pass
-    return out
+        return out  # nothing to write beside it: leaving the block renames it into place
 
 
 @contextlib.contextmanager
