@@ -151,3 +151,36 @@ def test_a_file_name_with_an_emoji_code_is_printed_as_it_is(tmp_path):
     assert res.exit_code == 2
     assert f"{name}: file not found" in res.output
     assert "\N{CROSS MARK}" not in res.output
+
+
+def _main_exit(capsys, args):
+    """Exit status, stdout and stderr of the console script's entry point."""
+    from usvgnc.cli.main import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(args)
+    out = capsys.readouterr()
+    return stop.value.code, out.out, out.err
+
+
+@pytest.mark.parametrize(("args", "what"), [
+    (["simulate", "--every", "abc"], "Invalid value for '--every'"),
+    (["simulate", "--bogus"], "No such option: --bogus"),
+    (["campaign"], "Missing argument 'CAMPAIGN.toml'"),
+    (["no-such-command"], "No such command 'no-such-command'"),
+])
+def test_a_usage_error_is_one_line_with_exit_2(capsys, args, what):
+    code, out, err = _main_exit(capsys, args)
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith("error: usvgnc")
+    assert what in err
+    assert "--help" in err
+    assert "╭" not in err and "Traceback" not in err
+
+
+def test_no_arguments_print_the_help_and_help_exits_0(capsys):
+    code, out, _ = _main_exit(capsys, [])
+    assert code == 2 and "Commands" in out
+    code, out, _ = _main_exit(capsys, ["simulate", "--help"])
+    assert code == 0 and "--every" in out

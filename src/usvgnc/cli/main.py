@@ -186,13 +186,45 @@ _register_replay(app)
 _register_run(app)
 
 
-def main() -> None:
-    """Console-script entry point."""
+def usage_line(exc: typer.TyperException) -> str:
+    """One line for a command-line usage error (an unknown option, a value that does not
+    parse, a missing argument): the command, what is wrong and where to read more.
+
+    >>> import typer
+    >>> usage_line(typer.BadParameter("'abc' is not a number"))
+    "usvgnc: Invalid value: 'abc' is not a number"
+    """
+    ctx = getattr(exc, "ctx", None)
+    command = ctx.command_path if ctx is not None else "usvgnc"
+    hint = f" (see '{command} --help')" if ctx is not None else ""
+    what = " ".join(exc.format_message().split())
+    return f"{command}: {what}{hint}"
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console-script entry point.
+
+    Typer's own usage errors (``--every abc``, an unknown option) are printed as one line
+    (:func:`usage_line`) with exit status 2, like every other kind of bad input; with no
+    arguments at all, the help.
+    """
     try:
-        app()
+        code = app(args=args, prog_name="usvgnc", standalone_mode=False)
     except KeyboardInterrupt:
         err_console.print("interrupted")
         sys.exit(130)
+    except typer.Abort:
+        err_console.print("aborted")
+        sys.exit(1)
+    except typer.TyperException as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # as typer itself tells it apart
+            with contextlib.suppress(SystemExit):
+                app(args=[*exc.ctx.command_path.split()[1:], "--help"], prog_name="usvgnc")
+            sys.exit(2)
+        err_console.print(f"error: {usage_line(exc)}", markup=False, highlight=False,
+                          soft_wrap=True)
+        sys.exit(getattr(exc, "exit_code", 2))
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":
