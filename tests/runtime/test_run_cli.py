@@ -86,3 +86,41 @@ def test_a_loop_on_an_open_mission_is_refused_before_anything_is_commanded():
         assert mission_path(cfg, None, "run.toml", closed).closed
     once = parse_run_config({"mission": {"source": "vehicle", "end": "loop", "legs": 1}}, "r")
     assert not mission_path(once, None, "r", open_line).closed  # one traversal: no restart
+
+
+def test_keys_only_a_simulation_uses_are_named_in_one_note(tmp_path):
+    (tmp_path / "m.waypoints").write_text(WAYPOINTS)
+    port = free_port()
+    cfg, res = _run(tmp_path, f'[link]\nmavlink = "udpin:127.0.0.1:{port}"\n'
+                              'heartbeat_wait_s = 0.3\n[mission]\nfile = "m.waypoints"\n'
+                              '[control]\ndelay_s = 0.3\nyaw_rate_limit_deg_s = 8.0\n'
+                              '[navigation]\ngps_sigma_m = 2.0\ncompass_bias_deg = 1.0\n')
+    assert res.exit_code == 1  # nobody answers the link
+    notes = [line for line in res.output.splitlines() if line.startswith("note:")]
+    assert notes == [f"note: {cfg}: control.delay_s, navigation.compass_bias_deg: only a "
+                     "simulation uses these keys; they have no effect on this run"]
+
+
+def test_no_note_when_the_file_sets_only_what_a_run_uses():
+    from usvgnc.runtime.config import simulation_only_keys
+
+    cfg = parse_run_config({"mission": {"source": "vehicle"},
+                            "control": {"yaw_rate_limit_deg_s": 8.0},
+                            "navigation": {"gps_sigma_m": 2.0}}, "<test>")
+    assert simulation_only_keys(cfg) == []
+
+
+def test_the_nmea_filter_is_tuned_by_the_pasted_filter_table():
+    from usvgnc.runtime.session import nmea_filter_params
+
+    base = nmea_filter_params(parse_run_config({"mission": {"source": "vehicle"}}, "<t>"))
+    cfg = parse_run_config({"mission": {"source": "vehicle"}, "navigation": {
+        "gps_sigma_m": 3.0, "gps_latency_s": 0.5,
+        "filter": {"q_pos": 0.02, "gate_prob": 0.99, "compensate_gps_latency": True}}}, "<t>")
+    tuned = nmea_filter_params(cfg)
+    assert tuned.q_pos == 0.02 != base.q_pos
+    assert tuned.gps_latency_s == 0.5 and tuned.p0_u == base.p0_u
+    assert tuned.sigma_gps == 3.0 != base.sigma_gps and tuned.gate_gps != base.gate_gps
+    off = parse_run_config({"mission": {"source": "vehicle"}, "navigation": {
+        "gps_latency_s": 0.5, "filter": {"compensate_gps_latency": False}}}, "<t>")
+    assert nmea_filter_params(off).gps_latency_s == 0.0

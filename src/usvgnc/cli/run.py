@@ -75,6 +75,7 @@ def run(
 ) -> None:
     """Guide a vehicle in real time over MAVLink: GUIDED velocity and yaw-rate targets from
     the project's guidance, only while the autopilot is in GUIDED and armed."""
+    from usvgnc.runtime.config import simulation_only_keys
     from usvgnc.runtime.session import run_session
     from usvgnc.runtime.vehicle import LinkError
 
@@ -82,6 +83,11 @@ def run(
     last = [0.0]
 
     def on_start(runtime) -> None:
+        ignored = simulation_only_keys(runtime.cfg)
+        if ignored:
+            err_console.print(f"note: {config}: {', '.join(ignored)}: only a simulation uses "
+                              "these keys; they have no effect on this run",
+                              highlight=False, markup=False, soft_wrap=True)
         err_console.print(f"Waiting for a heartbeat on {runtime.vehicle.url} ...",
                           highlight=False, markup=False, soft_wrap=True)
         if runtime.cfg.runtime.live and err_console.is_terminal:

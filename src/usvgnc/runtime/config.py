@@ -51,7 +51,8 @@ from usvgnc.sim.scenario import (
     read_toml,
 )
 
-__all__ = ["RunConfig", "load_run_config", "parse_run_config"]
+__all__ = ["SIMULATION_ONLY", "RunConfig", "load_run_config", "parse_run_config",
+           "simulation_only_keys"]
 
 
 class _Section(BaseModel):
@@ -162,6 +163,22 @@ class RunConfig(_Section):
     log: LogSection = LogSection()
     nmea: NmeaSection | None = None
     supervise: SuperviseSection | None = None
+
+
+SIMULATION_ONLY = {
+    "control": ("omega_u", "zeta_u", "omega_r", "zeta_r", "delay_s"),
+    "navigation": ("gps_outage", "gps_outlier_prob", "gps_outlier_m", "compass_bias_deg"),
+}
+"""Keys of the pasted scenario tables that only shape a simulated loop: the dynamic
+controllers' poles and the transport delay (on a real boat the autopilot runs its own speed
+and turn-rate controllers, over the link it has), and the simulated sensor faults."""
+
+
+def simulation_only_keys(cfg: RunConfig) -> list[str]:
+    """The dotted :data:`SIMULATION_ONLY` keys that ``cfg``'s file sets (they have no effect
+    on a real run), in file-table order."""
+    return [f"{table}.{key}" for table, keys in SIMULATION_ONLY.items()
+            for key in keys if key in getattr(cfg, table).model_fields_set]
 
 
 def parse_run_config(data: dict, source: str = "<run config>") -> RunConfig:

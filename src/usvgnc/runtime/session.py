@@ -9,7 +9,7 @@ from pathlib import Path as FsPath
 from usvgnc.runtime.config import load_run_config
 from usvgnc.runtime.loop import NmeaNavigation, RunSummary, Runtime
 
-__all__ = ["LOG_FLUSH_S", "log_path", "nmea_navigation", "run_session"]
+__all__ = ["LOG_FLUSH_S", "log_path", "nmea_filter_params", "nmea_navigation", "run_session"]
 
 LOG_FLUSH_S = 0.5
 """The run's log reaches the disk this often (s): a crash loses at most about this much,
@@ -38,16 +38,28 @@ def _nmea_factory(cfg, stack: contextlib.ExitStack):
 
 
 def nmea_navigation(cfg, origin: tuple[float, float]) -> NmeaNavigation:
-    """The ``[nmea]`` source of a run: its reader started, the EKF on the run's
-    ``[vehicle]`` model with the noise levels of ``[navigation]``, about ``origin``."""
+    """The ``[nmea]`` source of a run: its reader started, the EKF of
+    :func:`nmea_filter_params`, about ``origin``."""
     from usvgnc.runtime.nmea import NmeaNavigator, NmeaReader
-    from usvgnc.sim.simulate import sensor_params
 
     reader = NmeaReader(cfg.nmea.url)
     reader.start()
     navigator = NmeaNavigator(cfg.vehicle.plant_params(), reader, origin=origin,
-                              sensors=sensor_params(cfg.navigation))
+                              ekf_params=nmea_filter_params(cfg))
     return NmeaNavigation(navigator, reader)
+
+
+def nmea_filter_params(cfg):
+    """The EKF of a run's ``[nmea]`` navigation: the run's ``[vehicle]`` model, the noise
+    levels and GPS latency of ``[navigation]`` and the tuning of ``[navigation.filter]``
+    (as in simulation, so a filter tuned there is pasted as it is), with the prior surge
+    deviation :data:`~usvgnc.runtime.nmea.NMEA_P0_U`."""
+    from usvgnc.navigation.ekf import ekf_params_from_vehicle
+    from usvgnc.runtime.nmea import NMEA_P0_U
+    from usvgnc.sim.simulate import filter_options, sensor_params
+
+    return ekf_params_from_vehicle(cfg.vehicle.plant_params(), sensor_params(cfg.navigation),
+                                   p0_u=NMEA_P0_U, **filter_options(cfg.navigation))
 
 
 def run_session(config_file: str | FsPath, *, on_update=None, on_start=None) -> RunSummary:

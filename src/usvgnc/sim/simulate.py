@@ -61,6 +61,7 @@ __all__ = [
     "SimResult",
     "build_sim",
     "check_run",
+    "filter_options",
     "initial_vehicle_state",
     "mission_params",
     "n_rows",
@@ -153,12 +154,21 @@ def sensor_params(nv: NavigationSection) -> SensorParams:
         gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s))
 
 
-def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
-                      seed: int):
-    sensors = sensor_params(nv)
+def filter_options(nv: NavigationSection) -> dict:
+    """The keyword options of :func:`~usvgnc.navigation.ekf.ekf_params_from_vehicle` that a
+    ``[navigation.filter]`` table sets (the simulated filter's and a real run's alike):
+    its tuning, and ``gps_latency_s = 0`` when ``compensate_gps_latency`` is false (the
+    fix taken as current)."""
     options = nv.filter.model_dump()
     if not options.pop("compensate_gps_latency"):
         options["gps_latency_s"] = 0.0
+    return options
+
+
+def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
+                      seed: int):
+    sensors = sensor_params(nv)
+    options = filter_options(nv)
     nav_params = make_nav_params(dt, vehicle=vp, sensors=sensors, **options)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     noise = draw_sensor_noise(nav_params.sensors, steps, dt, rng,
