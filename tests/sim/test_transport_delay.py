@@ -80,7 +80,8 @@ def test_bad_delays_are_refused_in_one_line(delay, dt, line):
 
 
 def test_single_and_batch_agree_with_every_option_on():
-    sc = parse_scenario({"path": LINE, "initial": {"y": -8.0}, "control": {"delay_s": 0.3},
+    sc = parse_scenario({"path": LINE, "initial": {"y": -8.0},
+                         "control": {"delay_s": 0.3, "lateral_accel_limit_m_s2": 0.05},
                          "vehicle": {"sway": True,
                                      "params": {"servo_tau_s": 0.3, "prop_tau_s": 1.0}},
                          "navigation": {"mode": "ekf"},

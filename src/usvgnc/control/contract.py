@@ -38,7 +38,9 @@ class ControlDesign(NamedTuple):
 
     ``omega_u``, ``omega_r`` (rad/s) natural frequencies and ``zeta_u``, ``zeta_r`` damping
     ratios of the surge and yaw-rate loops; ``r_ref_max`` (rad/s) the yaw-rate reference
-    limit (the plant's practical maximum turn rate).
+    limit (the plant's practical maximum turn rate); ``a_lat_max`` (m/s^2) a lateral
+    acceleration limit on top of it, ``|r*| <= a_lat_max / max(u, 0.2 m/s)`` (0: off;
+    :mod:`usvgnc.control.limits`).
     """
 
     omega_u: float
@@ -46,6 +48,7 @@ class ControlDesign(NamedTuple):
     omega_r: float
     zeta_r: float
     r_ref_max: float
+    a_lat_max: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from typing import NamedTuple
 
 from usvgnc._jit import kernel
 from usvgnc.control.contract import ControlDesign, ControllerSpec, register_controller
+from usvgnc.control.limits import yaw_rate_limit
 from usvgnc.control.pi import pi_step
 
 __all__ = ["CHARLIE_DESIGN", "ControllerParams", "charlie_control", "charlie_controller",
@@ -59,6 +60,9 @@ class ControllerParams(NamedTuple):
         Propeller range while underway.
     r_ref_max : float, rad/s
         Yaw-rate reference limit (the vehicle's practical maximum turn rate).
+    a_lat_max : float, m/s^2, >= 0
+        Lateral-acceleration limit: ``|r*| <= a_lat_max / max(u, 0.2 m/s)`` on top of
+        ``r_ref_max`` (0: off; :func:`~usvgnc.control.limits.yaw_rate_limit`).
     """
 
     model: object
@@ -70,6 +74,7 @@ class ControllerParams(NamedTuple):
     n_min: float
     n_max: float
     r_ref_max: float
+    a_lat_max: float = 0.0
 
 
 @kernel
@@ -114,12 +119,17 @@ def yaw_rate_control(cp, r_ref, r, n, integral, dt):
 @kernel
 def charlie_control(cp, u_ref, r_ref, u, r, veh, integral_u, integral_r, dt):
     """The controller contract (:mod:`usvgnc.control.contract`) for Charlie: surge PI ->
-    ``n``, then the yaw-rate PI scheduled on that ``n`` -> ``delta``.
+    ``n``, then the yaw-rate PI scheduled on that ``n`` -> ``delta``, its reference limited
+    to ``+-r_lim(u)`` (:func:`~usvgnc.control.limits.yaw_rate_limit`: ``r_ref_max``, and
+    ``a_lat_max / max(u, 0.2)`` when the lateral-acceleration limit is on).
 
     Returns ``(n, delta, integral_u, integral_r, r_cmd)``.
     """
     n_cmd, integral_u = surge_control(cp, u_ref, u, veh.delta, integral_u, dt)
     n_cmd = min(n_cmd, cp.n_max)
+    # r_lim <= r_ref_max: the controller's own clamp is then a no-op
+    r_lim = yaw_rate_limit(cp.r_ref_max, cp.a_lat_max, u)
+    r_ref = min(max(r_ref, -r_lim), r_lim)
     delta_cmd, integral_r, r_cmd = yaw_rate_control(cp, r_ref, r, n_cmd, integral_r, dt)
     return n_cmd, delta_cmd, integral_u, integral_r, r_cmd
 
@@ -135,7 +145,8 @@ def charlie_controller(vp, design: ControlDesign) -> ControllerParams:
     return ControllerParams(
         model=vp.model, omega_u=design.omega_u, zeta_u=design.zeta_u,
         omega_r=design.omega_r, zeta_r=design.zeta_r, delta_max=vp.delta_max,
-        n_min=vp.n_min, n_max=vp.n_max, r_ref_max=design.r_ref_max)
+        n_min=vp.n_min, n_max=vp.n_max, r_ref_max=design.r_ref_max,
+        a_lat_max=design.a_lat_max)
 
 
 CHARLIE_CONTROL = register_controller(

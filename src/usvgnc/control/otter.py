@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 from usvgnc._jit import kernel
 from usvgnc.control.contract import ControlDesign, ControllerSpec, register_controller
+from usvgnc.control.limits import yaw_rate_limit
 from usvgnc.control.pi import pi_step
 from usvgnc.vehicles.otter import OtterModel, OtterParams, propeller_rate
 
@@ -56,6 +57,9 @@ class OtterControl(NamedTuple):
         Yaw-rate loop natural frequency and damping ratio.
     r_ref_max : float, rad/s
         Yaw-rate reference limit.
+    a_lat_max : float, m/s^2, >= 0
+        Lateral-acceleration limit on top of it, ``|r*| <= a_lat_max / max(u, 0.2 m/s)``
+        (0: off; :func:`~usvgnc.control.limits.yaw_rate_limit`).
     thrust_max : float, N, > 0
         Thrust of one propeller at ``n_max``.
     thrust_min : float, N, <= 0
@@ -74,6 +78,7 @@ class OtterControl(NamedTuple):
     thrust_min: float
     n_min: float
     n_max: float
+    a_lat_max: float = 0.0
 
 
 OTTER_DESIGN = ControlDesign(omega_u=1.0, zeta_u=1.0, omega_r=2.5, zeta_r=0.9,
@@ -89,7 +94,8 @@ stiff enough to hold the open-loop sway-yaw instability of the published model u
 def otter_control(cp, u_ref, r_ref, u, r, veh, integral_u, integral_r, dt):
     """The controller contract (:mod:`usvgnc.control.contract`) for the Otter.
 
-    ``u_ref`` (m/s), ``r_ref`` (rad/s, limited to ``+-r_ref_max`` first), ``u``, ``r`` the
+    ``u_ref`` (m/s), ``r_ref`` (rad/s, limited to ``+-r_lim(u)`` first:
+    :func:`~usvgnc.control.limits.yaw_rate_limit`), ``u``, ``r`` the
     measured surge and yaw rate, ``veh`` the plant state (unused: the rates are set from
     thrust, not from the current propeller state). ``u_ref <= 0`` stops both propellers
     and resets both integrators.
@@ -97,7 +103,8 @@ def otter_control(cp, u_ref, r_ref, u, r, veh, integral_u, integral_r, dt):
     Returns ``(n_port, n_stbd, integral_u, integral_r, r_cmd)`` (rad/s, rad/s, m, rad,
     rad/s).
     """
-    r_cmd = min(max(r_ref, -cp.r_ref_max), cp.r_ref_max)
+    r_lim = yaw_rate_limit(cp.r_ref_max, cp.a_lat_max, u)
+    r_cmd = min(max(r_ref, -r_lim), r_lim)
     if u_ref <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, r_cmd
     md = cp.model
@@ -135,7 +142,7 @@ def otter_controller(vp: OtterParams, design: ControlDesign) -> OtterControl:
         zeta_r=design.zeta_r, r_ref_max=design.r_ref_max,
         thrust_max=md.k_pos * vp.n_max * vp.n_max,
         thrust_min=-md.k_neg * vp.n_min * vp.n_min,
-        n_min=vp.n_min, n_max=vp.n_max)
+        n_min=vp.n_min, n_max=vp.n_max, a_lat_max=design.a_lat_max)
 
 
 OTTER_CONTROL = register_controller(

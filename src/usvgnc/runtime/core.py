@@ -18,6 +18,7 @@ import numpy as np
 
 from usvgnc._jit import standalone_kernel
 from usvgnc.control import CONTROLLERS
+from usvgnc.control.limits import yaw_rate_limit
 from usvgnc.errors import ConfigError
 from usvgnc.geo.geodesy import geodetic_to_ned
 from usvgnc.guidance.mission import MODE_FOLLOW, guidance_step, initial_guidance_state
@@ -66,6 +67,7 @@ class GuidanceRunner:
         self._adaptation = cfg.speed.adaptation
         design = cfg.control.design(CONTROLLERS[cfg.vehicle.model].design)
         self.r_ref_max = float(design.r_ref_max)
+        self.a_lat_max = float(design.a_lat_max)
         self.u_max = max(cfg.speed.u_max, cfg.speed.u_bar, cfg.mission.circle_speed)
         self.replace_path(path)
 
@@ -82,7 +84,8 @@ class GuidanceRunner:
         self.state, u_ref, r_ref, err = _guidance_once(self.law, self.speed, self.mission,
                                                        self.state, nav, self._arrays, dt)
         u_ref = min(max(float(u_ref), 0.0), self.u_max)
-        r_ref = min(max(float(r_ref), -self.r_ref_max), self.r_ref_max)
+        r_lim = float(yaw_rate_limit(self.r_ref_max, self.a_lat_max, float(nav.u)))
+        r_ref = min(max(float(r_ref), -r_lim), r_lim)
         return GuidanceOutput(u_ref, r_ref, err, int(self.state.mode), int(self.state.leg),
                               int(self.state.direction))
 

@@ -316,6 +316,10 @@ class ControlSection(_Section):
                                                                   "ratio, 0.1 to 10")
     yaw_rate_limit_deg_s: float | None = Field(None, ge=0.1, le=90,
                                                description="|r*| limit (deg/s), 0.1 to 90")
+    lateral_accel_limit_m_s2: float = Field(
+        0.0, ge=0, le=2,
+        description="lateral (centripetal) acceleration limit of turns: |r*| <= a / "
+                    "max(u, 0.2 m/s) on top of yaw_rate_limit_deg_s (m/s^2), 0 (off) to 2")
     delay_s: float = Field(0.0, ge=0, le=1.5,
                            description="transport delay from the controllers to the "
                                        "actuators (computation, radio links; s), 0 to 1.5, "
@@ -328,6 +332,7 @@ class ControlSection(_Section):
                 if v is not None and k != "delay_s"}
         if "yaw_rate_limit_deg_s" in over:
             over["r_ref_max"] = math.radians(over.pop("yaw_rate_limit_deg_s"))
+        over["a_lat_max"] = over.pop("lateral_accel_limit_m_s2")
         return default._replace(**over)
 
 
