@@ -12,13 +12,23 @@ random numbers).
 Measurement models at step ``k`` (time ``t_k = k dt``), NED, SI::
 
     GPS      z_gps = p(t_k - tau) + w_gps,k + o_k       (when gps_valid[k])
-    compass  z_psi = wrap(psi(t_k) + b_psi + w_psi,k)   (when compass_valid[k])
+    compass  z_psi = wrap(psi_c(t_k) + b_psi + w_psi,k) (when compass_valid[k])
     gyro     z_r   = r(t_k) + b_r + w_r,k               (when gyro_valid[k])
 
 with ``p = (x, y)`` the true position, ``tau`` the GPS latency (whole steps), ``w`` white
 Gaussian noise of the stated standard deviations, ``o_k`` an outlier displacement (zero
 except with probability ``gps_outlier_prob`` per fix, then of length ``gps_outlier_m`` in a
-uniformly random direction) and ``b`` the constant biases.
+uniformly random direction) and ``b`` the constant biases. ``psi_c`` is the heading
+the compass senses: the true heading, or with ``compass_tau_s > 0`` its first-order
+low-pass (the damping of a magnetic compass, or a fluxgate's output filter), kept by the
+caller (:func:`compass_lag_step`)::
+
+    tau_c psi_c' = wrap(psi - psi_c),
+    psi_c,k = wrap(psi_c,k-1 + (1 - exp(-dt / tau_c)) wrap(psi_k - psi_c,k-1))
+
+(exact for a heading held over each step), so in a steady turn at rate ``r`` the compass
+lags the heading by ``r dt exp(-dt/tau_c) / (1 - exp(-dt/tau_c))``, about
+``r (tau_c - dt/2)``.
 
 A sensor of rate ``f`` produces a sample at step ``k`` when ``floor(f t_k)`` has advanced
 since step ``k - 1`` (and always at step 0): the mean rate is exactly ``f`` for any ``dt``,
@@ -36,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usvgnc._jit import borrowing_kernel
+from usvgnc._jit import borrowing_kernel, kernel
 from usvgnc.errors import ConfigError
 from usvgnc.geo.angles import wrap_angle
 from usvgnc.geo.geodesy import geodetic_to_ned, ned_to_geodetic
@@ -47,6 +57,7 @@ __all__ = [
     "SensorNoise",
     "SensorParams",
     "check_sensor_params",
+    "compass_lag_step",
     "draw_sensor_noise",
     "gps_fix_geodetic",
     "gps_fix_ned",
@@ -84,6 +95,9 @@ class SensorParams(NamedTuple):
         Standard deviation of the gyro noise.
     gyro_bias_rad_s : float, rad/s
         Constant gyro bias (not estimated by the 7-state filter).
+    compass_tau_s : float, s, >= 0
+        Time constant of the compass's first-order low-pass (0: none; the filter does not
+        model it).
     """
 
     gps_rate_hz: float = 1.0
@@ -97,6 +111,7 @@ class SensorParams(NamedTuple):
     gyro_rate_hz: float = 10.0
     gyro_sigma_rad_s: float = math.radians(0.2)
     gyro_bias_rad_s: float = 0.0
+    compass_tau_s: float = 0.0
 
 
 DEFAULT_SENSORS = SensorParams()
@@ -151,7 +166,7 @@ class Measurements(NamedTuple):
 
 _NONNEG = (
     "gps_rate_hz", "gps_sigma_m", "gps_latency_s", "gps_outlier_m", "compass_rate_hz",
-    "compass_sigma_rad", "gyro_rate_hz", "gyro_sigma_rad_s",
+    "compass_sigma_rad", "gyro_rate_hz", "gyro_sigma_rad_s", "compass_tau_s",
 )
 
 
@@ -286,6 +301,17 @@ def inject_gps_outlier(noise: SensorNoise, step: int, north_m: float,
     return noise._replace(gps_outlier=outlier)
 
 
+@kernel
+def compass_lag_step(params, psi_c, psi, dt):
+    """The heading the compass senses at this step, from ``psi_c`` at the previous one and
+    the true heading ``psi`` (rad) now (module doc); ``psi`` itself when
+    ``params.compass_tau_s`` is 0."""
+    if params.compass_tau_s <= 0.0:
+        return psi
+    a = 1.0 - math.exp(-dt / params.compass_tau_s)
+    return wrap_angle(psi_c + a * wrap_angle(psi - psi_c))
+
+
 @borrowing_kernel
 def measure(params, noise, k, psi, r, gps_x, gps_y):
     """Measurements available at step ``k`` (see the module doc for the models).
@@ -299,7 +325,8 @@ def measure(params, noise, k, psi, r, gps_x, gps_y):
     k : int
         Step index; a step outside ``noise`` yields no measurement at all.
     psi, r : float, rad and rad/s
-        True heading and yaw rate at step ``k``.
+        Heading the compass senses (the true heading, or its low-pass
+        :func:`compass_lag_step`) and true yaw rate at step ``k``.
     gps_x, gps_y : float, m
         True position at the instant the fix was taken, ``t_k - tau`` (the delayed copy
         kept by the caller; the true position at step ``k`` when the latency is zero).

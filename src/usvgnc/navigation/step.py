@@ -59,6 +59,7 @@ from usvgnc.navigation.sensors import (
     SensorNoise,
     SensorParams,
     check_sensor_params,
+    compass_lag_step,
     latency_steps,
     measure,
 )
@@ -114,11 +115,16 @@ class NavState(NamedTuple):
         Ring buffer of true positions, slot ``k % (L + 1)`` holds step ``k``.
     gps_event : int
         At the last step: ``GPS_NONE`` (no fix), ``GPS_ACCEPTED``, ``GPS_REJECTED``.
+    compass_psi : float, rad
+        The heading the compass senses at the last step (its low-pass of the true heading,
+        :func:`~usvgnc.navigation.sensors.compass_lag_step`; the true heading when the
+        compass has no lag).
     """
 
     ekf: CompactEkfState
     pos_buffer: np.ndarray
     gps_event: int
+    compass_psi: float
 
 
 def make_nav_params(dt: float, vehicle=CHARLIE_DEFAULT,
@@ -154,14 +160,15 @@ def initial_nav_state(nav_params: NavParams, x0: float, y0: float, psi0: float, 
     buf[:, 0] = float(x0)
     buf[:, 1] = float(y0)
     return NavState(compact_ekf_state(initial_ekf_state(nav_params.ekf, x0, y0, psi0, u0, r0)),
-                    buf, GPS_NONE)
+                    buf, GPS_NONE, float(psi0))
 
 
 @kernel
 def own_nav_state(nav_state):
     """``nav_state`` with a private copy of its latency buffer (for
     :func:`navigation_step_in_place`)."""
-    return NavState(nav_state.ekf, nav_state.pos_buffer.copy(), nav_state.gps_event)
+    return NavState(nav_state.ekf, nav_state.pos_buffer.copy(), nav_state.gps_event,
+                    nav_state.compass_psi)
 
 
 @kernel
@@ -214,9 +221,10 @@ def navigation_step_in_place(nav_params, nav_state, truth, current_n, current_e,
     buf[slot, 0] = truth.x
     buf[slot, 1] = truth.y
     old = (slot + 1) % size  # written at step k - L
-    st, event, sol = _filter_step(nav_params, nav_state.ekf, truth.psi, truth.r, n, delta, k,
+    psi_c = compass_lag_step(nav_params.sensors, nav_state.compass_psi, truth.psi, dt)
+    st, event, sol = _filter_step(nav_params, nav_state.ekf, psi_c, truth.r, n, delta, k,
                                   noise, dt, buf[old, 0], buf[old, 1])
-    return NavState(st, buf, event), sol
+    return NavState(st, buf, event, psi_c), sol
 
 
 @borrowing_kernel
@@ -224,7 +232,8 @@ def _filter_step(nav_params, st, psi, r, n, delta, k, noise, dt, gps_x, gps_y):
     """Steps 2-4 of the module doc on a :class:`~usvgnc.navigation.ekf.CompactEkfState`:
     ``ekf_predict``, then the measurements of step ``k`` (the GPS reads the delayed true
     position ``gps_x``, ``gps_y``) through ``ekf_update_gps``, ``ekf_update_compass``,
-    ``ekf_update_gyro``, run on one stack copy of the state. Returns ``(state, gps_event,
+    ``ekf_update_gyro``, run on one stack copy of the state; ``psi`` is the heading the
+    compass senses. Returns ``(state, gps_event,
     NavSolution)``; nothing here counts references (all records hold numbers only)."""
     p = nav_params.ekf
     xs = _vec()

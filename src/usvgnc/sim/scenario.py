@@ -390,6 +390,10 @@ class NavigationSection(_Section):
     compass_rate_hz: float = Field(10.0, ge=0.01, le=1000, description="Hz, 0.01 to 1000")
     compass_sigma_deg: float = Field(1.0, ge=0, le=45, description="deg, 0 to 45")
     compass_bias_deg: float = Field(0.0, ge=-45, le=45, description="deg, -45 to 45")
+    compass_tau_s: float = Field(0.0, ge=0, le=5,
+                                 description="time constant of the compass's first-order "
+                                             "low-pass (damping, output filter; not modelled "
+                                             "by the filter), s, 0 (none) to 5")
     gyro_rate_hz: float = Field(10.0, ge=0, le=1000, description="Hz, 0 (no gyro) to 1000")
     gyro_sigma_deg_s: float = Field(0.2, ge=0, le=45, description="deg/s, 0 to 45")
     gps_outage: Annotated[tuple[GpsOutage, ...], LAX, Field(max_length=10_000)] = ()

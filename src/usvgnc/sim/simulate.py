@@ -150,7 +150,7 @@ def sensor_params(nv: NavigationSection) -> SensorParams:
         gps_outlier_m=nv.gps_outlier_m, compass_rate_hz=nv.compass_rate_hz,
         compass_sigma_rad=math.radians(nv.compass_sigma_deg),
         compass_bias_rad=math.radians(nv.compass_bias_deg), gyro_rate_hz=nv.gyro_rate_hz,
-        gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s))
+        gyro_sigma_rad_s=math.radians(nv.gyro_sigma_deg_s), compass_tau_s=nv.compass_tau_s)
 
 
 def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
