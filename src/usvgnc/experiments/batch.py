@@ -50,6 +50,7 @@ from usvgnc.sim.kernel import (
     own_navigation,
     record_ekf,
     record_ideal,
+    sea_current,
 )
 from usvgnc.sim.scenario import Scenario, build_path
 from usvgnc.sim.simulate import build_sim, n_rows, path_arrays_for
@@ -81,7 +82,8 @@ def _run_ekf(sp, path, noise, st, n_steps, band, acc):
 def _run_ideal(sp, path, st, n_steps, band, acc):
     """:func:`_run_ekf` with ideal navigation (no reference counting)."""
     for _ in range(n_steps):
-        truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+        c_n, c_e = sea_current(sp, st)
+        truth = ideal_navigation(st.veh, c_n, c_e)
         st, rec = after_navigation(sp, path, st, st.nav, truth, truth)
         acc = accumulate(acc, rec, band)
     return acc

@@ -35,7 +35,7 @@ from usvgnc.errors import PathError
 from usvgnc.guidance.mission import MODE_STOP, initial_guidance_state
 from usvgnc.paths import builders
 from usvgnc.paths.core import Path
-from usvgnc.sim.kernel import SimState, after_navigation, ideal_navigation
+from usvgnc.sim.kernel import SimState, after_navigation, ideal_navigation, sea_current
 from usvgnc.sim.scenario import (
     MissionSection,
     Scenario,
@@ -119,7 +119,8 @@ def mission_steps(sp, path, st, n_steps):
     with ideal navigation (the true state), as the single-vehicle simulator's loop does;
     returns the new :class:`~usvgnc.sim.kernel.SimState`."""
     for _ in range(n_steps):
-        truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+        c_n, c_e = sea_current(sp, st)
+        truth = ideal_navigation(st.veh, c_n, c_e)
         st, _record = after_navigation(sp, path, st, st.nav, truth, truth)
     return st
 

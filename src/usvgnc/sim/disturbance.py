@@ -14,7 +14,11 @@ exactly over a step ``h``::
 
     g_{k+1} = a g_k + sigma sqrt(1 - a^2) w_k,   a = exp(-h / tau),  w_k ~ N(0, 1)
 
-and started in its stationary distribution. The white noise comes from a generator
+and started in its stationary distribution. The slowly varying sea current (``[current]
+sigma_m_s``, ``tau_s``) is the same process per component, ``c_n = c_n_mean + g_n(t)``,
+``c_e = c_e_mean + g_e(t)`` (m/s), stepped after the gusts with the same generator
+(:func:`current_step`); the plant and the truth of the run see it, the filter estimates
+it as its current states. The white noise comes from a generator
 carried in the simulation state (Park-Miller MINSTD, ``x <- 48271 x mod (2^31 - 1)``,
 exact in float64, so the state travels through the batch's float rows unchanged; Box-
 Muller for the normal pairs): a run is the same bit for bit in the single and the batched
@@ -31,8 +35,8 @@ import numpy as np
 
 from usvgnc._jit import kernel
 
-__all__ = ["NO_DISTURBANCE", "DisturbanceParams", "gust_step", "initial_gusts",
-           "minstd_next"]
+__all__ = ["NO_DISTURBANCE", "DisturbanceParams", "current_step", "gust_step",
+           "initial_current", "initial_gusts", "minstd_next"]
 
 _MINSTD_M = 2147483647.0
 _MINSTD_A = 48271.0
@@ -55,6 +59,11 @@ class DisturbanceParams(NamedTuple):
         Standard deviation of the yaw gust.
     tau : float, s, > 0
         Correlation time of the gusts.
+    current_sigma : float, m/s, >= 0
+        Standard deviation of each component of the varying current (0: constant current,
+        this stage skipped).
+    current_tau : float, s, > 0
+        Its correlation time.
     """
 
     on: bool
@@ -63,6 +72,8 @@ class DisturbanceParams(NamedTuple):
     surge_sigma: float
     yaw_sigma: float
     tau: float
+    current_sigma: float = 0.0
+    current_tau: float = 300.0
 
 
 NO_DISTURBANCE = DisturbanceParams(False, 0.0, 0.0, 0.0, 0.0, 10.0)
@@ -91,6 +102,34 @@ def gust_step(dp, g_u, g_r, rng, dt):
     a = math.exp(-dt / dp.tau)
     b = math.sqrt(max(0.0, 1.0 - a * a))
     return a * g_u + dp.surge_sigma * b * w1, a * g_r + dp.yaw_sigma * b * w2, rng
+
+
+@kernel
+def _normal_pair(rng):
+    """Two independent N(0, 1) draws (Box-Muller) and the new generator state."""
+    rng, u1 = minstd_next(rng)
+    rng, u2 = minstd_next(rng)
+    rad = math.sqrt(-2.0 * math.log(u1))
+    return rad * math.cos(2.0 * math.pi * u2), rad * math.sin(2.0 * math.pi * u2), rng
+
+
+@kernel
+def current_step(dp, g_n, g_e, rng, dt):
+    """The varying part of the current after ``dt`` (s), ``g_{k+1} = a g_k + sigma
+    sqrt(1 - a^2) w_k`` per component (``a = exp(-dt / current_tau)``), and the new
+    generator state: ``(g_n, g_e, rng)``."""
+    w1, w2, rng = _normal_pair(rng)
+    a = math.exp(-dt / dp.current_tau)
+    b = dp.current_sigma * math.sqrt(max(0.0, 1.0 - a * a))
+    return a * g_n + b * w1, a * g_e + b * w2, rng
+
+
+def initial_current(dp: DisturbanceParams, seed: int) -> tuple[float, float]:
+    """The varying part of the current at t = 0, drawn from its stationary distribution
+    (a stream of ``seed`` of its own: the gusts do not change when it is switched on)."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 17]))
+    w = rng.standard_normal(2)
+    return float(dp.current_sigma * w[0]), float(dp.current_sigma * w[1])
 
 
 def initial_gusts(dp: DisturbanceParams, seed: int) -> tuple[float, float, float]:

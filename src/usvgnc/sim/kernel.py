@@ -26,7 +26,9 @@ Per step of ``dt``:
 5. the plant's integration over ``dt`` with the actuators held (RK4 of eqs. 1, 5, 6 for
    Charlie);
 6. with ``[environment]`` wind: the gusts' Gauss-Markov step and the wind's surge and yaw
-   accelerations (:mod:`usvgnc.sim.disturbance`, off by default).
+   accelerations (:mod:`usvgnc.sim.disturbance`, off by default); with ``[current]
+   sigma_m_s > 0``, the Gauss-Markov step of the varying current (the plant, the truth and
+   the sensors of every step see ``sp.current_n + st.current_dn``, :func:`sea_current`).
 
 The single-vehicle simulator (:mod:`usvgnc.sim.simulate`) and the batched runner
 (:mod:`usvgnc.experiments.batch`) call the same step: :func:`closed_loop_step_owned` with
@@ -57,7 +59,7 @@ from usvgnc.geo.planar import planar_norm
 from usvgnc.guidance.mission import guidance_step
 from usvgnc.guidance.types import GuidanceErrors, NavSolution
 from usvgnc.navigation.step import navigation_step_in_place, own_nav_state
-from usvgnc.sim.disturbance import gust_step
+from usvgnc.sim.disturbance import current_step, gust_step
 from usvgnc.vehicles.plant import (
     plant_actuate,
     plant_columns,
@@ -165,6 +167,8 @@ class SimState(NamedTuple):
     gust_u: float
     gust_r: float
     gust_rng: float
+    current_dn: float
+    current_de: float
 
 
 NO_COMMANDS = (0.0,) * DELAY_SLOTS
@@ -197,6 +201,16 @@ def delayed_commands(sp, st, cmd_a, cmd_b):
 
 
 @kernel
+def sea_current(sp, st):
+    """The true current (m/s, north and east) at this step: the constant part, plus the
+    varying part of the state when it is on (the constant part itself, to the bit, when
+    it is off)."""
+    if sp.disturbance.current_sigma > 0.0:
+        return sp.current_n + st.current_dn, sp.current_e + st.current_de
+    return sp.current_n, sp.current_e
+
+
+@kernel
 def ideal_navigation(veh, current_n, current_e):
     """True state as a navigation solution; ground velocity from eq. 1."""
     c = math.cos(veh.psi)
@@ -213,8 +227,9 @@ def _navigate(sp, noise, st, truth):
     latency buffer is updated in place."""
     if sp.nav_mode == NAV_EKF:
         a, b = plant_inputs(sp.vehicle, st.veh)
-        return navigation_step_in_place(sp.nav, st.nav, st.veh, sp.current_n, sp.current_e,
-                                        a, b, st.step, noise, sp.dt)
+        c_n, c_e = sea_current(sp, st)
+        return navigation_step_in_place(sp.nav, st.nav, st.veh, c_n, c_e, a, b, st.step,
+                                        noise, sp.dt)
     return st.nav, truth
 
 
@@ -242,7 +257,8 @@ def own_navigation(st):
     :func:`closed_loop_step_owned`)."""
     return SimState(st.veh, st.gui, st.integral_u, st.integral_r, st.u_ref, st.r_ref,
                     st.err, st.step, own_nav_state(st.nav), st.degraded, st.psi_hold,
-                    st.cmds_a, st.cmds_b, st.gust_u, st.gust_r, st.gust_rng)
+                    st.cmds_a, st.cmds_b, st.gust_u, st.gust_r, st.gust_rng, st.current_dn,
+                    st.current_de)
 
 
 @kernel
@@ -258,7 +274,8 @@ def closed_loop_step(sp, path, noise, st):
     if sp.nav_mode == NAV_EKF:
         st = own_navigation(st)
     # closed_loop_step_owned written out: a level of inlining fewer to compile
-    truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+    c_n, c_e = sea_current(sp, st)
+    truth = ideal_navigation(st.veh, c_n, c_e)
     nav_state, nav = _navigate(sp, noise, st, truth)
     return after_navigation(sp, path, st, nav_state, nav, truth)
 
@@ -268,7 +285,8 @@ def closed_loop_step_owned(sp, path, noise, st):
     """:func:`closed_loop_step` for a loop that owns ``st`` (:func:`own_navigation` once
     per run): with the EKF, the new state shares the latency buffer of ``st``, written in
     place; nothing is allocated."""
-    truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+    c_n, c_e = sea_current(sp, st)
+    truth = ideal_navigation(st.veh, c_n, c_e)
     nav_state, nav = _navigate(sp, noise, st, truth)
     return after_navigation(sp, path, st, nav_state, nav, truth)
 
@@ -313,7 +331,8 @@ def after_navigation(sp, path, st, nav_state, nav, truth):
         float(gui.direction), float(gui.inversions), err.s1, err.y1,
         _gps_age(sp, nav_state), degraded_flag, n_diff,
     )
-    veh = plant_step(sp.vehicle, veh, sp.current_n, sp.current_e, sp.dt)
+    c_n, c_e = sea_current(sp, st)
+    veh = plant_step(sp.vehicle, veh, c_n, c_e, sp.dt)
     dp = sp.disturbance
     g_u = st.gust_u
     g_r = st.gust_r
@@ -321,8 +340,12 @@ def after_navigation(sp, path, st, nav_state, nav, truth):
     if dp.on:
         veh = plant_disturb(sp.vehicle, veh, dp.surge_mean + g_u, dp.yaw_mean + g_r, sp.dt)
         g_u, g_r, rng = gust_step(dp, g_u, g_r, rng, sp.dt)
+    d_n = st.current_dn
+    d_e = st.current_de
+    if dp.current_sigma > 0.0:
+        d_n, d_e, rng = current_step(dp, d_n, d_e, rng, sp.dt)
     new = SimState(veh, gui, integral_u, integral_r, u_ref, r_ref, err, st.step + 1,
-                   nav_state, degraded, psi_hold, cmds_a, cmds_b, g_u, g_r, rng)
+                   nav_state, degraded, psi_hold, cmds_a, cmds_b, g_u, g_r, rng, d_n, d_e)
     return new, record
 
 
@@ -362,7 +385,8 @@ def _record_ekf_owned(sp, path, noise, st, out):
 def record_ideal(sp, path, st, out):
     """:func:`run_closed_loop` with ideal navigation (no reference counting)."""
     for k in range(out.shape[0]):
-        truth = ideal_navigation(st.veh, sp.current_n, sp.current_e)
+        c_n, c_e = sea_current(sp, st)
+        truth = ideal_navigation(st.veh, c_n, c_e)
         st, rec = after_navigation(sp, path, st, st.nav, truth, truth)
         for j in range(len(rec)):
             out[k, j] = rec[j]

@@ -129,11 +129,21 @@ class InitialSection(_Section):
 
 
 class CurrentSection(_Section):
-    """``[current]``: constant sea current (m/s); its speed must stay below the surge the
-    vehicle is commanded (``speed.u_bar``, at most the vehicle's top speed)."""
+    """``[current]``: sea current (m/s), constant (``north``, ``east``) plus, when
+    ``sigma_m_s > 0``, a slowly varying part: per component a first-order Gauss-Markov
+    process of standard deviation ``sigma_m_s`` and correlation time ``tau_s``
+    (:func:`usvgnc.sim.disturbance.current_step`). Its speed, the constant part plus three
+    standard deviations of each component, must stay below the surge the vehicle is
+    commanded (``speed.u_bar``, at most the vehicle's top speed)."""
 
     north: float = Field(0.0, ge=-2, le=2, description="m/s, -2 to 2")
     east: float = Field(0.0, ge=-2, le=2, description="m/s, -2 to 2")
+    sigma_m_s: float = Field(0.0, ge=0, le=0.5,
+                             description="standard deviation of the varying part, per "
+                                         "component (m/s), 0 (constant current) to 0.5")
+    tau_s: float = Field(300.0, ge=10, le=86400,
+                         description="correlation time of the varying part (s), 10 to "
+                                     "86400")
 
 
 TurnRadius = Field(10.0, ge=0.1, le=10_000, description="corner radius (m), 0.1 to 10,000")
@@ -614,10 +624,12 @@ def check_scenario(sc: Scenario) -> tuple[str, str] | None:
 
 def _current_problem(sc: Scenario, vp, top: float):
     c = sc.current
-    speed = math.hypot(c.north, c.east)
+    speed = math.hypot(c.north, c.east) + 3.0 * math.sqrt(2.0) * c.sigma_m_s
     surge = min(sc.speed.u_bar, top)
     if speed > 0.0 and speed >= surge:
         key = "current.north" if abs(c.north) >= abs(c.east) else "current.east"
+        if c.sigma_m_s > 0.0:
+            key = "current.sigma_m_s"
         return key, (f"a current of {speed:.3g} m/s is not slower than the surge the "
                      f"vehicle is commanded, {surge:.3g} m/s (speed.u_bar = "
                      f"{sc.speed.u_bar:g} m/s, top speed of {sc.vehicle.model} {top:.3g} m/s): "

@@ -38,7 +38,7 @@ from usvgnc.guidance.speed import SpeedParams
 from usvgnc.navigation.sensors import SensorParams, draw_sensor_noise
 from usvgnc.navigation.step import initial_nav_state, make_nav_params
 from usvgnc.paths.core import Path
-from usvgnc.sim.disturbance import DisturbanceParams, initial_gusts
+from usvgnc.sim.disturbance import DisturbanceParams, initial_current, initial_gusts
 from usvgnc.sim.kernel import (
     COLUMNS,
     DEGRADED_HOLD,
@@ -166,13 +166,15 @@ def _navigation_setup(nv: NavigationSection, dt: float, vp, steps: int,
     return nav_params, noise
 
 
-def disturbance_params(e) -> DisturbanceParams:
-    """The SI record of an ``[environment]`` table (wind and gusts)."""
+def disturbance_params(e, c=None) -> DisturbanceParams:
+    """The SI record of an ``[environment]`` table (wind and gusts) and of the varying part
+    of a ``[current]`` table (``c``; none: a constant current)."""
     on = any(v != 0.0 for v in (e.wind_surge_m_s2, e.wind_yaw_deg_s2, e.gust_surge_sigma_m_s2,
                                 e.gust_yaw_sigma_deg_s2))
     return DisturbanceParams(on, e.wind_surge_m_s2, math.radians(e.wind_yaw_deg_s2),
                              e.gust_surge_sigma_m_s2, math.radians(e.gust_yaw_sigma_deg_s2),
-                             e.gust_tau_s)
+                             e.gust_tau_s, 0.0 if c is None else c.sigma_m_s,
+                             300.0 if c is None else c.tau_s)
 
 
 def speed_params(s) -> SpeedParams:
@@ -215,7 +217,7 @@ def build_sim(sc: Scenario, base_dir: FsPath | None = None, source: str = "<scen
                    NAV_EKF if nv.mode == "ekf" else NAV_IDEAL, nv.gps_timeout_s,
                    DEGRADED_STOP if nv.degraded_action == "stop" else DEGRADED_HOLD,
                    nv.degraded_speed, round(sc.control.delay_s / dt),
-                   disturbance_params(sc.environment))
+                   disturbance_params(sc.environment, sc.current))
     return sp, path, initial_state(sc, path, vp, law, nav_params), noise
 
 
@@ -242,9 +244,11 @@ def initial_state(sc: Scenario, path: Path, vp, law, nav_params) -> SimState:
     gui = initial_guidance_state(law, path.project(x, y))
     nav = initial_nav_state(nav_params, x, y, psi, ini.u) if sc.navigation.mode == "ekf" \
         else _idle_nav_state(nav_params)
-    g_u, g_r, rng = initial_gusts(disturbance_params(sc.environment), sc.simulation.seed)
+    dp = disturbance_params(sc.environment, sc.current)
+    g_u, g_r, rng = initial_gusts(dp, sc.simulation.seed)
+    c_n, c_e = initial_current(dp, sc.simulation.seed)
     return SimState(veh, gui, 0.0, 0.0, ini.u, 0.0, empty_errors(), 0, nav, False, psi,
-                    NO_COMMANDS, NO_COMMANDS, g_u, g_r, rng)
+                    NO_COMMANDS, NO_COMMANDS, g_u, g_r, rng, c_n, c_e)
 
 
 @functools.lru_cache(maxsize=64)
