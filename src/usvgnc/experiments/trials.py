@@ -92,13 +92,17 @@ STEADY_S = 45.0
 """Steady state (s) before each inversion: 45 m of line at 1 m/s."""
 
 STEADY_BAND_M = 2.5
-STEADY_ANGLE_DEG = 25.0
-"""Steady-state trigger of the inversions: ``|y1| <= 2.5 m`` and ``|beta - phi| <= 25 deg``
+STEADY_ANGLE_DEG = 45.0
+"""Steady-state trigger of the inversions: ``|y1| <= 2.5 m`` and ``|beta - phi| <= 45 deg``
 held for :data:`STEADY_S`. Wider than the mission defaults so that GPS-level noise on the
 estimated state (``navigation = "ekf"``) does not keep resetting the timer, and so that a
 boat in a limit cycle about the line (the paper's 90 deg trials with adaptation, Table II:
 A_ss up to 1.76 m) is still inverted after its 45 s "in steady state", as the operators at
-sea did (issue 13; 1 m and 10 deg before, which such a cycle never satisfied)."""
+sea did (issue 13; 1 m and 10 deg at first, then 2.5 m and 25 deg, which a cycle of
++-0.7 m swings through +-30 deg at psi_a = 90 deg, where eq. 7's approach angle turns
+by 90 k_phi = 27 deg per metre, never satisfied). The angle bound only has to reject a
+boat that crosses the band heading away from the line: 45 s within 2.5 m already rules
+out the approach and the U-turn."""
 
 OSCILLATING_BAND_M = 1.0
 """A steady state whose cross-track error swings through more than this (peak to peak,
