@@ -16,7 +16,12 @@ the maximum yaw rate and unmodeled sway"), each a documented option of the simul
   true``; the EKF models the steady leeway, ``[navigation.filter] leeway``);
 - ``control.yaw_rate_limit_deg_s``, ``control.omega_r``, ``control.omega_u``: the
   practical yaw-rate limit and the bandwidths of the two PI loops;
-- ``vehicle.params.m_u``: surge inertia (how fast the boat slows when adaptation asks).
+- ``vehicle.params.m_u``: surge inertia (how fast the boat slows when adaptation asks);
+- ``control.lateral_accel_limit_m_s2``: a lateral-acceleration limit of turns on top of
+  the yaw-rate limit (:mod:`usvgnc.control.limits`: the turn radius goes as ``u^2 / a``
+  where it binds, so a slower boat turns tighter than speed scaling alone gives);
+- ``navigation.compass_tau_s``: the compass's first-order lag, not modelled by the
+  filter (:func:`~usvgnc.navigation.sensors.compass_lag_step`).
 
 Targets (:func:`fidelity_targets`): everything Tables I-III give about the straight-line
 trials, per group (psi_a, adaptation) and computed from the per-manoeuvre rows: the 22
@@ -33,7 +38,8 @@ the paper's manoeuvres per group, :data:`UTURNS`) under EKF navigation with the 
 sensor noise, and :data:`REPLICATES` seeds (common random numbers: every evaluation sees
 the same noise, so the cost is a deterministic function of the parameters and the fit
 reproducible).
-Search: a Latin hypercube of :data:`LHS_POINTS` points over the box (seeded), then
+Search: a Latin hypercube of :data:`LHS_POINTS` points over the box (seeded), with the
+starting set, :data:`PREVIOUS_FIT` and :data:`PROBE_POINTS` as further candidates, then
 Nelder-Mead from the best, never leaving the box (the delay rounded to whole steps).
 
 Identifiability (:func:`identifiability`): (1) cost slices through the optimum along each
@@ -103,7 +109,7 @@ FIDELITY_PARAMETERS = (
               "transport delay controllers -> actuators (computation, radio links)"),
     Parameter("vehicle.params.servo_tau_s", 0.0, 1.0, 0.0, False, "s",
               "rudder servo time constant"),
-    Parameter("vehicle.params.delta_rate_max_deg_s", 10.0, 60.0, 40.0, True, "deg/s",
+    Parameter("vehicle.params.delta_rate_max_deg_s", 4.0, 60.0, 40.0, True, "deg/s",
               "rudder rate limit"),
     Parameter("navigation.gps_latency_s", 0.0, 2.0, 0.0, False, "s",
               "age of a GPS fix on arrival, not compensated by the filter"),
@@ -111,6 +117,10 @@ FIDELITY_PARAMETERS = (
               "leeway gain: steady v_r = -k_v u_r r (drift angle k_v r)"),
     Parameter("vehicle.params.tau_v", 0.5, 4.0, 2.0, True, "s",
               "leeway (sway) time constant"),
+    Parameter("control.lateral_accel_limit_m_s2", 0.05, 0.2, 0.2, True, "m/s^2",
+              "lateral-acceleration limit of turns, \\|r*\\| <= a / u"),
+    Parameter("navigation.compass_tau_s", 0.0, 3.0, 0.0, False, "s",
+              "compass first-order lag, not modelled by the filter"),
 )
 """The fitted parameters, their physically plausible ranges for a 2.4 m, 300 kg catamaran
 and their values before this fit (the practical-model calibration, leeway off: ``k_v =
@@ -118,11 +128,41 @@ and their values before this fit (the practical-model calibration, leeway off: `
 computation and link latency, so an actuator-side delay up to 1 s; a GPS receiver of the
 time delivered its 1 Hz fix 0.5-1.5 s after the measurement, more when the fix reached the
 filter through a radio link, so a latency up to 2 s; rudder actuators 0.05-1 s (a linear
-actuator on twin rudders is at the slow end) and 10-60 deg/s; drift angles in turns of a
+actuator on twin rudders is at the slow end) and 4-60 deg/s (a marine autopilot ram takes
+its rudder hard over to hard over, 70 deg, in 10-15 s: 5-7 deg/s); drift angles in turns of a
 few degrees at a few deg/s give ``k_v`` up to about 2 s; a sway time constant of a 300 kg
 hull with its added mass of 0.5-4 s. The propeller lag ``prop_tau_s`` is NOT fitted: with
 the hull's surge time constant of 4-7 s a sub-second propeller lag hardly shows in the
-trials."""
+trials. The lateral-acceleration limit: a 2.4 m catamaran at 1 m/s on a 5-15 m turn radius
+pulls 0.07-0.2 m/s^2; its start, 0.2 m/s^2, is a/u = 11.5 deg/s at 1 m/s, above the
+practical yaw-rate limit at every speed of the trials (the option off in effect). The
+compass lag: the damping of a magnetic compass or the output filter of a fluxgate,
+0.2-3 s."""
+
+PREVIOUS_FIT: dict[str, float] = {
+    "control.yaw_rate_limit_deg_s": 5.592553, "control.omega_r": 0.320341,
+    "control.omega_u": 0.326696, "vehicle.params.m_u": 7.982285, "control.delay_s": 0.3,
+    "vehicle.params.servo_tau_s": 0.738312, "vehicle.params.delta_rate_max_deg_s": 39.486812,
+    "navigation.gps_latency_s": 0.6, "vehicle.params.k_v": 0.388819,
+    "vehicle.params.tau_v": 1.831239}
+"""The fit before the lateral-acceleration limit and the compass lag (863 evaluations,
+cost 3.55): a starting candidate of the search."""
+
+PROBE_POINTS: tuple[dict[str, float], ...] = (
+    {"control.yaw_rate_limit_deg_s": 10.0, "control.lateral_accel_limit_m_s2": 0.085,
+     "navigation.compass_tau_s": 1.5, "control.delay_s": 0.0,
+     "vehicle.params.servo_tau_s": 0.3},
+    {"control.yaw_rate_limit_deg_s": 8.686405, "control.omega_r": 0.209726,
+     "control.omega_u": 0.498489, "vehicle.params.m_u": 7.791718, "control.delay_s": 0.3,
+     "vehicle.params.servo_tau_s": 0.323566, "vehicle.params.delta_rate_max_deg_s": 10.106503,
+     "navigation.gps_latency_s": 0.9, "vehicle.params.k_v": 0.499514,
+     "vehicle.params.tau_v": 3.097626, "control.lateral_accel_limit_m_s2": 0.10777,
+     "navigation.compass_tau_s": 0.69213},
+)
+"""Starting candidates joined to the Latin hypercube (the keys not given at
+:data:`PREVIOUS_FIT`): a point found by hand probes on ``usvgnc reproduce``'s runs, and
+the result of this fit when the rudder rate was bounded below at 10 deg/s (where it
+stopped: docs/fidelity.md)."""
 
 FIDELITY_FIXED: dict[str, object] = {"vehicle.sway": True,
                                      "navigation.filter.compensate_gps_latency": False}
@@ -349,7 +389,10 @@ def fit_fidelity(*, params: Sequence[Parameter] = FIDELITY_PARAMETERS,
         return cache[tuple(values.values())][0] + 10.0 * outside
 
     z_start = np.array([_to_unit(p, p.default) for p in params])
-    pts = [z_start, *qmc.LatinHypercube(d=len(params), seed=seed).random(lhs_points)]
+    probes = [np.array([_to_unit(p, {**PREVIOUS_FIT, **probe}.get(p.key, p.default))
+                        for p in params]) for probe in ({}, *PROBE_POINTS)]
+    pts = [z_start, *probes,
+           *qmc.LatinHypercube(d=len(params), seed=seed).random(lhs_points)]
     scored = [(cost_of(np.asarray(z)), np.asarray(z)) for z in pts]
     c0, z0 = min(scored, key=lambda s: s[0])
     simplex = [z0.copy()]
