@@ -6,7 +6,7 @@ Writes ``src/usvgnc/data/charlie_fidelity.toml`` (the set ``usvgnc reproduce`` u
 same command gives the same numbers (seeded search, common random numbers).
 
 Usage: ``nice -n 10 python scripts/calibrate_fidelity.py`` from the repository root
-(about 15 minutes on 2 cores).
+(5-8 minutes on 2 cores).
 """
 
 from __future__ import annotations
