@@ -167,11 +167,13 @@ class RunConfig(_Section):
 
 SIMULATION_ONLY = {
     "control": ("omega_u", "zeta_u", "omega_r", "zeta_r", "delay_s"),
-    "navigation": ("gps_outage", "gps_outlier_prob", "gps_outlier_m", "compass_bias_deg"),
+    "navigation": ("gps_outage", "gps_outlier_prob", "gps_outlier_m", "compass_bias_deg",
+                   "compass_tau_s"),
 }
 """Keys of the pasted scenario tables that only shape a simulated loop: the dynamic
 controllers' poles and the transport delay (on a real boat the autopilot runs its own speed
-and turn-rate controllers, over the link it has), and the simulated sensor faults."""
+and turn-rate controllers, over the link it has), and the simulated sensor faults and
+compass lag."""
 
 
 def simulation_only_keys(cfg: RunConfig) -> list[str]:
