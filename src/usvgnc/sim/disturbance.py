@@ -92,25 +92,21 @@ def minstd_next(x):
 
 
 @kernel
-def gust_step(dp, g_u, g_r, rng, dt):
-    """Gusts after ``dt`` (s) and the new generator state: ``(g_u, g_r, rng)``."""
-    rng, u1 = minstd_next(rng)
-    rng, u2 = minstd_next(rng)
-    rad = math.sqrt(-2.0 * math.log(u1))
-    w1 = rad * math.cos(2.0 * math.pi * u2)
-    w2 = rad * math.sin(2.0 * math.pi * u2)
-    a = math.exp(-dt / dp.tau)
-    b = math.sqrt(max(0.0, 1.0 - a * a))
-    return a * g_u + dp.surge_sigma * b * w1, a * g_r + dp.yaw_sigma * b * w2, rng
-
-
-@kernel
 def _normal_pair(rng):
     """Two independent N(0, 1) draws (Box-Muller) and the new generator state."""
     rng, u1 = minstd_next(rng)
     rng, u2 = minstd_next(rng)
     rad = math.sqrt(-2.0 * math.log(u1))
     return rad * math.cos(2.0 * math.pi * u2), rad * math.sin(2.0 * math.pi * u2), rng
+
+
+@kernel
+def gust_step(dp, g_u, g_r, rng, dt):
+    """Gusts after ``dt`` (s) and the new generator state: ``(g_u, g_r, rng)``."""
+    w1, w2, rng = _normal_pair(rng)
+    a = math.exp(-dt / dp.tau)
+    b = math.sqrt(max(0.0, 1.0 - a * a))
+    return a * g_u + dp.surge_sigma * b * w1, a * g_r + dp.yaw_sigma * b * w2, rng
 
 
 @kernel
