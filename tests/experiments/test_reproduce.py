@@ -260,7 +260,8 @@ def test_the_report_lists_the_criteria_of_the_fidelity_issue(quick_rep):
     ov = next(c for c in checks if c[0].startswith("mean overshoot, 60 deg, no"))
     assert "paper 2.39" in ov[2]
     report = render_report(quick_rep)
-    assert "**Effects of the sea trials (issue 13, docs/fidelity.md).**" in report
+    assert "**Effects of the sea trials (docs/fidelity.md).**" in report
+    assert "issue 13" not in report
     for name, *_ in checks:
         assert f"| {name} |" in report
 
