@@ -77,7 +77,7 @@ def _closed_loop_yaw(n, r_ref, seconds=20.0, dt=0.01, vehicle=V):
     st0 = VehicleState(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, n)
     integ, r_hist = 0.0, []
     for _ in range(int(seconds / dt)):
-        d_cmd, integ, _ = yaw_rate_control(CP, r_ref, st0.r, n, integ, dt)
+        d_cmd, integ, _ = yaw_rate_control(CP, r_ref, st0.r, n, integ, dt, CP.r_ref_max)
         st0 = actuator_step(vehicle, st0, d_cmd, n, dt)
         st0 = charlie_rk4_step(vehicle, st0, 0.0, 0.0, dt)
         r_hist.append(st0.r)
@@ -130,6 +130,6 @@ def test_surge_command_within_propeller_limits(u_ref, u, delta, integ):
 @given(r_ref=st.floats(-5.0, 5.0), r=st.floats(-1.0, 1.0), n=st.floats(0.0, 1.3),
        integ=st.floats(-100.0, 100.0))
 def test_rudder_command_within_limits(r_ref, r, n, integ):
-    d, _, r_cmd = yaw_rate_control(CP, r_ref, r, n, integ, 0.1)
+    d, _, r_cmd = yaw_rate_control(CP, r_ref, r, n, integ, 0.1, CP.r_ref_max)
     assert abs(d) <= CP.delta_max + 1e-12
     assert abs(r_cmd) <= CP.r_ref_max

@@ -97,12 +97,13 @@ def surge_control(cp, u_ref, u, delta, integral, dt):
 
 
 @kernel
-def yaw_rate_control(cp, r_ref, r, n, integral, dt):
+def yaw_rate_control(cp, r_ref, r, n, integral, dt, r_lim):
     """PI yaw-rate controller -> rudder angle ``delta``, gain-scheduled on ``n``.
 
-    ``r_ref`` is limited to ``+-r_ref_max`` first. Returns ``(delta, integral, r_cmd)``.
+    ``r_ref`` is limited to ``+-r_lim`` first (rad/s: the turn limit at this surge,
+    :func:`~usvgnc.control.limits.yaw_rate_limit`). Returns ``(delta, integral, r_cmd)``.
     """
-    r_cmd = min(max(r_ref, -cp.r_ref_max), cp.r_ref_max)
+    r_cmd = min(max(r_ref, -r_lim), r_lim)
     n2 = n * n
     if n2 < _N2_STEER_MIN:
         return 0.0, integral, r_cmd
@@ -127,10 +128,9 @@ def charlie_control(cp, u_ref, r_ref, u, r, veh, integral_u, integral_r, dt):
     """
     n_cmd, integral_u = surge_control(cp, u_ref, u, veh.delta, integral_u, dt)
     n_cmd = min(n_cmd, cp.n_max)
-    # r_lim <= r_ref_max: the controller's own clamp is then a no-op
     r_lim = yaw_rate_limit(cp.r_ref_max, cp.a_lat_max, u)
-    r_ref = min(max(r_ref, -r_lim), r_lim)
-    delta_cmd, integral_r, r_cmd = yaw_rate_control(cp, r_ref, r, n_cmd, integral_r, dt)
+    delta_cmd, integral_r, r_cmd = yaw_rate_control(cp, r_ref, r, n_cmd, integral_r, dt,
+                                                    r_lim)
     return n_cmd, delta_cmd, integral_u, integral_r, r_cmd
 
 
