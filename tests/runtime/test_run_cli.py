@@ -124,3 +124,7 @@ def test_the_nmea_filter_is_tuned_by_the_pasted_filter_table():
     off = parse_run_config({"mission": {"source": "vehicle"}, "navigation": {
         "gps_latency_s": 0.5, "filter": {"compensate_gps_latency": False}}}, "<t>")
     assert nmea_filter_params(off).gps_latency_s == 0.0
+    drag = parse_run_config({"mission": {"source": "vehicle"}, "navigation": {
+        "filter": {"surge_drag_scale": 1.2}}}, "<t>")
+    m, m0 = nmea_filter_params(drag).model, base.model
+    assert (m.k_u, m.k_uu) == (1.2 * m0.k_u, 1.2 * m0.k_uu) and m.I_r == m0.I_r

@@ -116,6 +116,7 @@ from usvgnc.geo.angles import wrap_angle
 from usvgnc.guidance.types import NavSolution
 from usvgnc.navigation.sensors import DEFAULT_SENSORS, SensorParams, check_sensor_params
 from usvgnc.vehicles.plant import (
+    scale_surge_drag,
     surge_acceleration,
     surge_acceleration_du,
     yaw_acceleration,
@@ -1174,6 +1175,7 @@ def ekf_params_from_vehicle(
     max_predict_dt: float = 0.1,
     gps_latency_s: float | None = None,
     leeway: bool = True,
+    surge_drag_scale: float = 1.0,
 ) -> EkfParams:
     """Filter parameters with the model of ``vp`` and the noise of ``sensors``.
 
@@ -1202,6 +1204,14 @@ def ekf_params_from_vehicle(
     leeway : bool
         Model the vehicle's leeway (``k_v = vp.k_v``) when its sway model is on (a plant
         with a ``sway`` flag and a ``k_v`` gain); ``False``: neglect sway.
+    surge_drag_scale : float, > 0
+        The filter's surge model has the boat's drag coefficients times this factor
+        (:func:`~usvgnc.vehicles.plant.scale_surge_drag`): an identification error of the
+        open-loop surge predictor, the paper's "virtual velocity sensor" (eq. 5 integrated
+        online from ``n`` and ``delta``). 1 (default): the filter's model is the boat's.
+        Above 1 the predictor's steady surge is low; in steady straight motion the GPS
+        moves the difference into the estimated current, which then points the wrong way
+        after a turn until the filter re-converges.
 
     Returns
     -------
@@ -1211,8 +1221,8 @@ def ekf_params_from_vehicle(
     if q_r is None:
         q_r = 1e-4 if yaw_model else 1e-2
     return check_ekf_params(EkfParams(
-        model=vp.model, yaw_model=yaw_model, q_pos=q_pos, q_psi=q_psi, q_u=q_u,
-        q_r=q_r, q_current=q_current,
+        model=scale_surge_drag(vp.model, surge_drag_scale), yaw_model=yaw_model,
+        q_pos=q_pos, q_psi=q_psi, q_u=q_u, q_r=q_r, q_current=q_current,
         # a zero-noise sensor would make S singular: floor the filter's sigmas
         sigma_gps=max(s.gps_sigma_m, 1e-3), sigma_compass=max(s.compass_sigma_rad, 1e-5),
         sigma_gyro=max(s.gyro_sigma_rad_s, 1e-6),

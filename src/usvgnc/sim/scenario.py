@@ -382,6 +382,11 @@ class FilterSection(_Section):
     compensate_gps_latency: bool = Field(
         True, description="compensate the GPS latency (navigation.gps_latency_s) in the "
                           "measurement model; false: the fix is taken as current")
+    surge_drag_scale: float = Field(
+        1.0, ge=0.5, le=2.0,
+        description="the filter's surge model has the vehicle's drag coefficients times "
+                    "this factor (an identification error of its open-loop surge "
+                    "predictor; 1: the vehicle's own model), 0.5 to 2")
 
 
 class NavigationSection(_Section):

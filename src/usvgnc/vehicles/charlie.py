@@ -453,6 +453,7 @@ CHARLIE = register_plant(
                 "neglected or first-order leeway), rudder + common propeller rate",
         reference="Bibuli et al. (2009) eqs. 1, 5, 6; coefficients calibrated on its Tables "
                   "I-III (docs/charlie-model.md, docs/calibration.md)",
+        surge_drag_fields=("k_u", "k_uu"),
     ),
     step=charlie_rk4_step, actuate=charlie_actuate, inputs=charlie_inputs,
     columns=charlie_columns, disturb=charlie_disturb,

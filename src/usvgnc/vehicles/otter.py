@@ -656,6 +656,7 @@ OTTER = register_plant(
         reference="Fossen (2021), Handbook of Marine Craft Hydrodynamics and Motion "
                   "Control, 2nd ed.; MSS / Python Vehicle Simulator otter.py "
                   "(docs/otter-model.md)",
+        surge_drag_fields=("X_u", "X_uu"),
     ),
     step=otter_rk4_step, actuate=otter_actuate, inputs=otter_inputs, columns=otter_columns,
     disturb=otter_disturb,

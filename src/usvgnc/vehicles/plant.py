@@ -34,15 +34,21 @@ process model share:
 - ``surge_acceleration(model, u, a, b)`` (m/s^2) and ``surge_acceleration_du(model, u)``;
 - ``yaw_acceleration(model, r, a, b)`` (rad/s^2) and ``yaw_acceleration_dr(model, r)``.
 
+:func:`scale_surge_drag` gives a copy of a manoeuvring model whose surge drag
+coefficients (``PlantSpec.surge_drag_fields``) are scaled: the model an EKF was given when
+its surge predictor was identified with more (or less) drag than the boat has.
+
 Every registered plant passes :func:`usvgnc.vehicles.check.check_plant`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from usvgnc._dispatch import dispatched
+from usvgnc.errors import ConfigError
 
 __all__ = [
     "PLANTS",
@@ -53,6 +59,7 @@ __all__ = [
     "plant_inputs",
     "plant_step",
     "register_plant",
+    "scale_surge_drag",
     "surge_acceleration",
     "surge_acceleration_du",
     "yaw_acceleration",
@@ -103,6 +110,9 @@ class PlantSpec:
         Its cruise speed (what ``u_bar`` defaults to in comparisons).
     summary, reference : str
         One line on the plant; the source of its equations and numbers.
+    surge_drag_fields : tuple of str
+        The fields of its model record that are surge drag coefficients (linear,
+        quadratic), scaled by :func:`scale_surge_drag`; empty: not scalable.
     """
 
     name: str
@@ -115,6 +125,7 @@ class PlantSpec:
     cruise_u: float
     summary: str
     reference: str
+    surge_drag_fields: tuple[str, ...] = ()
 
 
 PLANTS: dict[str, PlantSpec] = {}
@@ -140,3 +151,22 @@ def register_plant(spec: PlantSpec, *, step, actuate, inputs, columns, model,
                          yaw_acceleration_dr), model, strict=True):
         fn.register(spec.model_type, impl)
     return spec
+
+
+def scale_surge_drag(model, factor: float):
+    """``model`` with its surge drag coefficients (``PlantSpec.surge_drag_fields`` of the
+    plant whose model record it is) multiplied by ``factor``; ``model`` itself when
+    ``factor == 1``.
+
+    For Charlie, eq. 5 becomes ``m_u u_r' = f (k_u u_r + k_uu u_r^2) + k_nndd n^2 delta^2
+    + n^2``: a model that predicts a steady surge lower (``f > 1``) or higher than the
+    boat's for the same propeller rate and rudder.
+    """
+    if factor == 1.0:
+        return model
+    if not (math.isfinite(factor) and factor > 0.0):
+        raise ConfigError(f"surge drag scale must be a finite number > 0, got {factor!r}")
+    spec = next((p for p in PLANTS.values() if isinstance(model, p.model_type)), None)
+    if spec is None or not spec.surge_drag_fields:
+        raise ConfigError(f"{type(model).__name__} has no surge drag coefficients to scale")
+    return model._replace(**{f: getattr(model, f) * factor for f in spec.surge_drag_fields})
