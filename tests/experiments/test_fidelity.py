@@ -20,6 +20,7 @@ from usvgnc.experiments.fidelity import (
     group_statistics,
     load_fidelity,
     old_cost,
+    overshoot_scale,
 )
 from usvgnc.experiments.trials import line_scenario
 
@@ -67,8 +68,32 @@ def test_residual_definitions():
     assert fidelity_residual(ass, math.e) == pytest.approx(1.0)
     assert fidelity_residual(ass, 0.0) == fidelity_residual(ass, math.nan) == 2.0
     assert fidelity_residual(cyc, 0.5) == pytest.approx(-0.5)
-    for t in targets():  # the old ones are unchanged
-        assert fidelity_residual(t, 1.3 * t.paper + 0.1) == residual(t, 1.3 * t.paper + 0.1)
+    for t in targets():  # the old ones are unchanged but for the overshoot's scale
+        ours = 1.3 * t.paper + 0.1
+        if t.metric == "overshoot_m":
+            scale = overshoot_scale(t.psi_a_deg, t.adaptation)
+            assert fidelity_residual(t, ours) == pytest.approx((ours - t.paper) / scale)
+            assert fidelity_residual(t, math.nan) == 2.0
+        else:
+            assert fidelity_residual(t, ours) == residual(t, ours)
+
+
+def test_overshoot_scales_are_the_standard_errors_of_the_papers_means():
+    # by hand from Tables I-II: sample sd / sqrt(n) over the U-turns of the group
+    table1_60 = [1.84, 3.39, 2.47, 3.81, 0.43]  # rows 2-6 (row 1 is the approach)
+    table1_90 = [7.90, 3.07, 6.05, 4.41, 3.12, 1.54]
+    table2_60 = [0.00, 1.76, 0.00, 1.11, 0.72, 0.94, 0.56]
+    for rows, key in ((table1_60, (60.0, False)), (table1_90, (90.0, False)),
+                      (table2_60, (60.0, True))):
+        n = len(rows)
+        mean = sum(rows) / n
+        se = math.sqrt(sum((v - mean) ** 2 for v in rows) / (n - 1) / n)
+        assert overshoot_scale(*key) == pytest.approx(max(se, 0.6), rel=1e-12)
+    assert overshoot_scale(90.0, False) == pytest.approx(0.9406, abs=1e-4)
+    # the other groups' means are known better than the settling rule resolves an
+    # overshoot: the floor k e_min = 3 x 0.2 m
+    for key in ((60.0, False), (60.0, True), (30.0, False), (30.0, True)):
+        assert overshoot_scale(*key) == pytest.approx(0.6, rel=1e-12)
 
 
 def test_old_cost_is_the_sum_of_squares_on_the_22_targets():

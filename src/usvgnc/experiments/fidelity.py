@@ -21,13 +21,18 @@ the maximum yaw rate and unmodeled sway"), each a documented option of the simul
   the yaw-rate limit (:mod:`usvgnc.control.limits`: the turn radius goes as ``u^2 / a``
   where it binds, so a slower boat turns tighter than speed scaling alone gives);
 - ``navigation.compass_tau_s``: the compass's first-order lag, not modelled by the
-  filter (:func:`~usvgnc.navigation.sensors.compass_lag_step`).
+  filter (:func:`~usvgnc.navigation.sensors.compass_lag_step`);
+- ``navigation.filter.surge_drag_scale``: the drag of the filter's surge predictor over
+  the boat's (:func:`~usvgnc.vehicles.plant.scale_surge_drag`), the identification error
+  of the paper's "virtual velocity sensor" (Sec. 5: the surge is estimated open loop by
+  integrating eq. 5 online).
 
 Targets (:func:`fidelity_targets`): everything Tables I-III give about the straight-line
 trials, per group (psi_a, adaptation) and computed from the per-manoeuvre rows: the 22
 targets of :func:`~usvgnc.experiments.calibrate.targets` (Table III means, overshoot means
-at 30 and 60 deg) with the same residuals, plus the mean overshoot at 90 deg without
-adaptation (Table I), the mean steady-state A_ss of every group (Tables I-II, ``log``
+at 30 and 60 deg) with the same residuals but for the overshoots, each scaled by the
+standard error of the paper's mean (:func:`overshoot_scale`), plus the mean overshoot at
+90 deg without adaptation (Table I), the mean steady-state A_ss of every group (Tables I-II, ``log``
 residual: it keeps the straight-line steady state honest) and the fraction of manoeuvres
 in a limit cycle (0 everywhere but at 90 deg with adaptation, where the paper reports
 one and leaves the overshoot unmeasured; residual: the difference of the fractions).
@@ -60,6 +65,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -82,6 +88,7 @@ from usvgnc.experiments.calibrate import (
 )
 from usvgnc.experiments.reproduce import REFERENCE_FILES, load_reference
 from usvgnc.experiments.trials import DT, PAPER_LINE_GROUPS, LineGroup, run_line_trials
+from usvgnc.metrics.maneuvers import E_MIN_DEFAULT_M, K_DEFAULT
 
 __all__ = [
     "FIDELITY_FIXED",
@@ -94,6 +101,7 @@ __all__ = [
     "identifiability",
     "load_fidelity",
     "old_cost",
+    "overshoot_scale",
 ]
 
 FIDELITY_PARAMETERS = (
@@ -121,6 +129,8 @@ FIDELITY_PARAMETERS = (
               "lateral-acceleration limit of turns, \\|r*\\| <= a / u"),
     Parameter("navigation.compass_tau_s", 0.0, 3.0, 0.0, False, "s",
               "compass first-order lag, not modelled by the filter"),
+    Parameter("navigation.filter.surge_drag_scale", 0.7, 1.5, 1.0, True, "",
+              "drag of the filter's surge predictor over the boat's"),
 )
 """The fitted parameters, their physically plausible ranges for a 2.4 m, 300 kg catamaran
 and their values before this fit (the practical-model calibration, leeway off: ``k_v =
@@ -137,7 +147,9 @@ trials. The lateral-acceleration limit: a 2.4 m catamaran at 1 m/s on a 5-15 m t
 pulls 0.07-0.2 m/s^2; its start, 0.2 m/s^2, is a/u = 11.5 deg/s at 1 m/s, above the
 practical yaw-rate limit at every speed of the trials (the option off in effect). The
 compass lag: the damping of a magnetic compass or the output filter of a fluxgate,
-0.2-3 s."""
+0.2-3 s. The surge predictor's drag: eq. 5 identified from trials with a few tens of per
+cent of error (the hull's load, trim and fouling change between identification and use),
+0.7-1.5 of the boat's (1: the filter's model is the boat's)."""
 
 PREVIOUS_FIT: dict[str, float] = {
     "control.yaw_rate_limit_deg_s": 5.592553, "control.omega_r": 0.320341,
@@ -158,11 +170,25 @@ PROBE_POINTS: tuple[dict[str, float], ...] = (
      "navigation.gps_latency_s": 0.9, "vehicle.params.k_v": 0.499514,
      "vehicle.params.tau_v": 3.097626, "control.lateral_accel_limit_m_s2": 0.10777,
      "navigation.compass_tau_s": 0.69213},
+    {"control.yaw_rate_limit_deg_s": 7.876803, "control.omega_r": 0.205987,
+     "control.omega_u": 0.559, "vehicle.params.m_u": 8.445869, "control.delay_s": 0.3,
+     "vehicle.params.servo_tau_s": 0.318069, "vehicle.params.delta_rate_max_deg_s": 9.679468,
+     "navigation.gps_latency_s": 1.0, "vehicle.params.k_v": 0.486533,
+     "vehicle.params.tau_v": 2.777545, "control.lateral_accel_limit_m_s2": 0.106121,
+     "navigation.compass_tau_s": 0.666624, "navigation.filter.surge_drag_scale": 1.25},
+    {"control.yaw_rate_limit_deg_s": 8.594, "control.omega_r": 0.2174,
+     "control.omega_u": 0.5199, "vehicle.params.m_u": 10.0, "control.delay_s": 0.2,
+     "vehicle.params.servo_tau_s": 0.3242, "vehicle.params.delta_rate_max_deg_s": 9.707,
+     "navigation.gps_latency_s": 0.9, "vehicle.params.k_v": 0.4974,
+     "vehicle.params.tau_v": 3.004, "control.lateral_accel_limit_m_s2": 0.1073,
+     "navigation.compass_tau_s": 0.6767, "navigation.filter.surge_drag_scale": 1.25},
 )
 """Starting candidates joined to the Latin hypercube (the keys not given at
 :data:`PREVIOUS_FIT`): a point found by hand probes on ``usvgnc reproduce``'s runs, and
 the result of this fit when the rudder rate was bounded below at 10 deg/s (where it
-stopped: docs/fidelity.md)."""
+stopped: docs/fidelity.md), and two hand probes with the surge predictor's drag 25 %
+high: on the fit before that drag was a parameter, and on the fit with it (and the
+overshoot's residual scale at 2 m), delay 0.2 s and surge inertia 10."""
 
 FIDELITY_FIXED: dict[str, object] = {"vehicle.sway": True,
                                      "navigation.filter.compensate_gps_latency": False}
@@ -175,11 +201,12 @@ UTURNS: int | None = None
 after the approach, 6, 6, then 7, 7, 6 with adaptation), as ``usvgnc reproduce`` runs
 them."""
 
-REPLICATES = 2
+REPLICATES = 3
 """Noise seeds per evaluation (common to every evaluation). Replicate 0 has the seeds of
 ``usvgnc reproduce`` (group ``g``: seed ``1 + g``), so its runs are the campaign's simulated
-Tables I-II; replicate 1 has independent noise, so the fit does not follow one noise
-realisation."""
+Tables I-II; replicates 1 and 2 have independent noise, so the fit does not follow one
+noise realisation (with the surge predictor's error the group means of one realisation
+move by up to 0.15 m in A_ss and 0.3 m in overshoot)."""
 
 LHS_POINTS = 80
 MAXITER = 240
@@ -190,6 +217,11 @@ SLICE_DELTA = 1.0
 """Cost increase that bounds a slice interval (:class:`FidelityFit`)."""
 CYCLE_SCALE = 1.0
 """Residual of a group's limit-cycle fraction: ``CYCLE_SCALE * (ours - paper)``."""
+OVERSHOOT_FLOOR_M = K_DEFAULT * E_MIN_DEFAULT_M
+"""Least scale of an overshoot residual (m), 0.6: ``k e_min`` of the settling rule, the
+size of an excursion that the rule can still count as steady state when the noise of the
+steady-state ``y1`` (about ``e_min`` at sea) sets its band; below it a measured overshoot is
+as much the settling band as the boat."""
 
 
 def _groups(uturns: int | None) -> list[LineGroup]:
@@ -245,14 +277,40 @@ def fidelity_targets(rows: Mapping | None = None) -> list[Target]:
 
 def fidelity_residual(t: Target, ours: float) -> float:
     """Residual of one target: :func:`~usvgnc.experiments.calibrate.residual` for the
-    U-turn metrics, ``log`` ratio for A_ss, difference for the limit-cycle fraction."""
+    U-turn extents and areas, the difference over :func:`overshoot_scale` for the
+    overshoots, ``log`` ratio for A_ss, difference for the limit-cycle fraction."""
     if t.metric == "limit_cycle":
         return CYCLE_SCALE * (ours - t.paper) if math.isfinite(ours) else MISSING_RESIDUAL
     if t.metric == "A_ss_m":
         if not math.isfinite(ours) or ours <= 0.0:
             return MISSING_RESIDUAL
         return ASS_SCALE * math.log(ours / t.paper)
+    if t.metric == "overshoot_m":
+        if not math.isfinite(ours):
+            return MISSING_RESIDUAL
+        return (ours - t.paper) / overshoot_scale(t.psi_a_deg, t.adaptation)
     return residual(t, ours)
+
+
+def overshoot_scale(psi_a_deg: float, adaptation: bool) -> float:
+    """Scale (m) of a group's overshoot residual: the standard error of the paper's mean
+    overshoot over the group's U-turns, ``sd / sqrt(n)`` (sample standard deviation), at
+    least :data:`OVERSHOOT_FLOOR_M`: 0.94 m at 90 deg without adaptation (the paper's
+    spread, 2.30 m over 6 U-turns), the floor 0.6 m elsewhere (the standard errors are 0.60
+    m at 60 deg without adaptation, 0.24 m with it, 0.15 and 0 m at 30 deg). Always the
+    paper's rows, also when the targets are resampled."""
+    return _overshoot_scales()[(float(psi_a_deg), bool(adaptation))]
+
+
+@cache
+def _overshoot_scales() -> dict[tuple[float, bool], float]:
+    out = {}
+    for key, rows in _rows_by_group().items():
+        v = np.array([r["overshoot_m"] for r in rows
+                      if math.isfinite(r["L_par_m"]) and math.isfinite(r["overshoot_m"])])
+        se = float(np.std(v, ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+        out[key] = max(se, OVERSHOOT_FLOOR_M)
+    return out
 
 
 def group_statistics(overrides: Mapping[str, object], *, navigation: str = "ekf",
@@ -289,8 +347,11 @@ def residuals_of(stats: Mapping, tgts: Sequence[Target]) -> np.ndarray:
 
 def old_cost(stats: Mapping) -> float:
     """The cost on the residual definitions of :mod:`usvgnc.experiments.calibrate` (its 22
-    targets, sum of squares), for a comparison with its fit (2.47)."""
-    return float(np.sum(np.square(residuals_of(stats, targets()))))
+    targets and :func:`~usvgnc.experiments.calibrate.residual`, sum of squares), for a
+    comparison with its fit (2.47)."""
+    return float(np.sum(np.square([
+        residual(t, stats.get((t.metric, t.psi_a_deg, t.adaptation), math.nan))
+        for t in targets()])))
 
 
 def _values(z: np.ndarray, params: Sequence[Parameter]) -> dict[str, float]:
@@ -330,6 +391,8 @@ class FidelityFit:
         ``key -> (low, high)``: the values of its slice whose cost is within
         :data:`SLICE_DELTA` of the fit's (at the slice's resolution); a parameter whose
         slice interval spans most of its range is not pinned by the data.
+    replicates, lhs_points : int
+        Noise replicates per evaluation and Latin-hypercube points of the search.
     """
 
     values: dict[str, object]
@@ -346,6 +409,8 @@ class FidelityFit:
     slices: dict = field(default_factory=dict)
     intervals: dict = field(default_factory=dict)
     slice_intervals: dict = field(default_factory=dict)
+    replicates: int = REPLICATES
+    lhs_points: int = LHS_POINTS
 
 
 def fit_fidelity(*, params: Sequence[Parameter] = FIDELITY_PARAMETERS,
@@ -433,7 +498,8 @@ def fit_fidelity(*, params: Sequence[Parameter] = FIDELITY_PARAMETERS,
     fit = FidelityFit({**fixed, **values}, float(np.sum(r * r)),
                       float(np.sum(np.square(residuals_of(st0, tgts)))), old_cost(st),
                       old_cost(st0), tgts, st, st0, r.tolist(), len(cache),
-                      time.perf_counter() - start)
+                      time.perf_counter() - start, replicates=replicates,
+                      lhs_points=lhs_points)
     fit.__dict__["_z"] = z
     return fit, cost_of
 
@@ -536,8 +602,8 @@ def fidelity_toml(fit: FidelityFit) -> str:
         f"start_old_cost = {fit.start_old_cost!r}",
         f"targets = {len(fit.targets)}",
         f"evaluations = {fit.evaluations}",
-        f'method = "Latin hypercube ({LHS_POINTS}) then Nelder-Mead; EKF navigation, '
-        f'{REPLICATES} noise replicates of the paper\'s manoeuvres"',
+        f'method = "Latin hypercube ({fit.lhs_points}) then Nelder-Mead; EKF navigation, '
+        f'{fit.replicates} noise replicates of the paper\'s manoeuvres"',
         "",
     ]
     lines += scenario_tables_toml(fit.values)
@@ -600,7 +666,7 @@ def write_fidelity(docs: str | FsPath, data_file: str | FsPath, *, threads: int 
                    **options) -> FidelityFit:
     """Fit, analyse, and write ``docs`` (Markdown) and ``data_file`` (TOML)."""
     fit, cost_of = fit_fidelity(threads=threads, progress=progress, **options)
-    fit = identifiability(fit, cost_of, threads=threads)
+    fit = identifiability(fit, cost_of, replicates=fit.replicates, threads=threads)
     text = fidelity_toml(fit)
     if load_fidelity(text) != dict(fit.values):
         raise RuntimeError("fidelity TOML does not round-trip")  # a bug, not input

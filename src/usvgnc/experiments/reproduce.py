@@ -544,8 +544,19 @@ def _line_values(rep: Reproduction, ph: Mapping[str, str]) -> dict[str, str]:
         "ass_yes": _f(t5["straight_line"]["with_adaptation"], 3),
         "ass_sea_min": _f(min(ss_paper)), "ass_sea_max": _f(max(ss_paper)),
         "ekf_band": _then(ph["ekf_band"] if ekf else ""),
+        "predictor": _predictor(rep, ph),
         "ninety_adaptation": _ninety_adaptation(rep, ph),
     }
+
+
+def _predictor(rep: Reproduction, ph: Mapping[str, str]) -> str:
+    """The sentence on the filter's surge predictor, when its drag is not the boat's and
+    the filter is in the loop."""
+    scale = float(rep.overrides.get("navigation.filter.surge_drag_scale", 1.0))
+    if rep.navigation != "ekf" or scale == 1.0:
+        return ""
+    return " " + fill(ph["predictor_drag"], percent=f"{100.0 * abs(scale - 1.0):.0f}",
+                      direction=ph["above" if scale > 1.0 else "below"])
 
 
 def _ninety_adaptation(rep: Reproduction, ph: Mapping[str, str]) -> str:
