@@ -1,11 +1,18 @@
 """Shared fixtures and helpers for the test suite."""
 
 import math
+import signal
 
 import pytest
 
 from usvgnc.sim.scenario import parse_scenario
 from usvgnc.sim.simulate import simulate
+
+# A suite started as a background job (``cmd &`` in a non-interactive shell) inherits SIGINT
+# ignored, and so do the processes it starts; the interrupt tests need Python's own handler,
+# as in a terminal or a CI runner.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 LINE_APPROACH_TOML = """
 [path]
