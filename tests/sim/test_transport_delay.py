@@ -84,6 +84,7 @@ def test_single_and_batch_agree_with_every_option_on():
                          "control": {"delay_s": 0.3, "lateral_accel_limit_m_s2": 0.05},
                          "vehicle": {"sway": True,
                                      "params": {"servo_tau_s": 0.3, "prop_tau_s": 1.0}},
-                         "navigation": {"mode": "ekf", "compass_tau_s": 1.0},
+                         "navigation": {"mode": "ekf", "compass_tau_s": 1.0,
+                                        "filter": {"surge_drag_scale": 1.3}},
                          "simulation": {"duration": 40.0}}, "s.toml")
     assert run_batch([sc])[0] == run_metrics(simulate(sc).columns)
