@@ -1,4 +1,4 @@
-"""``usvgnc reproduce --out DIR [--quick] [--navigation ideal|ekf]``.
+"""``usvgnc reproduce --out DIR [--quick] [--navigation ideal|ekf] [--replicates N]``.
 
 Registered on the main app by :func:`register`. Runs the paper's Section 5 campaign in
 simulation and writes ``DIR/report.md``, ``DIR/tables/*.csv`` and ``DIR/figures/*.png``
@@ -40,6 +40,10 @@ def reproduce(
         help="What guidance sees: ideal (true state) or ekf (estimates).")]
     = DEFAULT_NAVIGATION,
     seed: Annotated[int, typer.Option(help="Base seed of the runs.", min=0)] = 1,
+    replicates: Annotated[int | None, typer.Option(
+        help="Noise replicates of the straight-line campaign, pooled in the means "
+             "(default: 3 with the EKF, 1 with ideal navigation or --quick).", min=1)]
+    = None,
     calibrated: Annotated[bool, typer.Option(
         help="Apply the set in usvgnc/data/charlie_calibrated.toml (written by "
              "scripts/calibrate.py) as overrides, on the practical model (implies "
@@ -56,12 +60,13 @@ def reproduce(
         from usvgnc.experiments.single import run_interruptible
     except KeyboardInterrupt:
         _fail(f"interrupted; nothing was written to {out}", code=130)
-    run_interruptible(lambda: _reproduce(out, quick, navigation, seed, calibrated, model),
-                      out, _fail)
+    run_interruptible(lambda: _reproduce(out, quick, navigation, seed, calibrated, model,
+                                         replicates), out, _fail)
 
 
 def _reproduce(out: Path | None, quick: bool, navigation: str, seed: int,
-               calibrated: bool, model: str = DEFAULT_MODEL) -> None:
+               calibrated: bool, model: str = DEFAULT_MODEL,
+               replicates: int | None = None) -> None:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from usvgnc.errors import RunFault
@@ -110,7 +115,7 @@ def _reproduce(out: Path | None, quick: bool, navigation: str, seed: int,
         with bar:
             try:
                 run(out, quick=quick, navigation=navigation, seed=seed, overrides=overrides,
-                    progress=progress)
+                    replicates=replicates, progress=progress)
             except BaseException:
                 bar.live.transient = True  # the error line alone, not a stale bar
                 raise

@@ -87,7 +87,14 @@ from usvgnc.experiments.calibrate import (
     targets,
 )
 from usvgnc.experiments.reproduce import REFERENCE_FILES, load_reference
-from usvgnc.experiments.trials import DT, PAPER_LINE_GROUPS, LineGroup, run_line_trials
+from usvgnc.experiments.trials import (
+    DT,
+    NOISE_REPLICATES,
+    PAPER_LINE_GROUPS,
+    LineGroup,
+    replicate_seed,
+    run_line_trials,
+)
 from usvgnc.metrics.maneuvers import E_MIN_DEFAULT_M, K_DEFAULT
 
 __all__ = [
@@ -201,12 +208,12 @@ UTURNS: int | None = None
 after the approach, 6, 6, then 7, 7, 6 with adaptation), as ``usvgnc reproduce`` runs
 them."""
 
-REPLICATES = 3
-"""Noise seeds per evaluation (common to every evaluation). Replicate 0 has the seeds of
-``usvgnc reproduce`` (group ``g``: seed ``1 + g``), so its runs are the campaign's simulated
-Tables I-II; replicates 1 and 2 have independent noise, so the fit does not follow one
-noise realisation (with the surge predictor's error the group means of one realisation
-move by up to 0.15 m in A_ss and 0.3 m in overshoot)."""
+REPLICATES = NOISE_REPLICATES
+"""Noise seeds per evaluation (common to every evaluation), the replicates of
+``usvgnc reproduce`` (:data:`~usvgnc.experiments.trials.NOISE_REPLICATES`): with its
+default seed its runs are the campaign's (replicate 0 its Tables I-II), so the fit does
+not follow one noise realisation (with the surge predictor's error the group means of one
+realisation move by up to 0.15 m in A_ss and 0.3 m in overshoot)."""
 
 LHS_POINTS = 80
 MAXITER = 240
@@ -319,10 +326,11 @@ def group_statistics(overrides: Mapping[str, object], *, navigation: str = "ekf"
     """Per group, over the U-turns of every replicate: the mean L_par, L_perp, A_U-turn,
     overshoot (U-turns not in a limit cycle), A_ss (every manoeuvre reported), the
     fraction of U-turns in a limit cycle; keyed ``(metric, psi_a_deg, adaptation)``.
-    Replicate ``i`` runs with seeds ``1 + 10 i + g``."""
+    Replicate ``i`` runs with seeds ``replicate_seed(1, i) + g`` (``1 + 10 i + g``)."""
     pooled: dict = {}
     for i in range(replicates):
-        trials = run_line_trials(_groups(uturns), navigation=navigation, seed=1 + 10 * i,
+        trials = run_line_trials(_groups(uturns), navigation=navigation,
+                                 seed=replicate_seed(1, i),
                                  overrides=overrides, threads=threads)
         for tr in trials:
             key = (tr.group.psi_a_deg, tr.group.adaptation)

@@ -57,11 +57,16 @@ import numpy as np
 from usvgnc.experiments.single import publish_dir
 from usvgnc.experiments.templates import fill, read_template
 from usvgnc.experiments.trials import (
+    CROSS_TOL_M,
     LINE_POINTS,
+    NOISE_REPLICATES,
     PAPER_LINE_GROUPS,
     BellRun,
     LineGroup,
     LineTrial,
+    line_trial_metrics,
+    replicate_seed,
+    reported_manoeuvres,
     run_bell_trials,
     run_line_trials,
 )
@@ -74,6 +79,7 @@ __all__ = [
     "TABLE_COLUMNS",
     "Reproduction",
     "build_tables",
+    "estimated_line_steady_state",
     "load_reference",
     "render_files",
     "render_report",
@@ -164,7 +170,8 @@ class Reproduction:
     quick : bool
     navigation : {"ideal", "ekf"}
     line : list of LineTrial
-        The straight-line groups, in the order of Tables I and II.
+        The straight-line groups of the first noise replicate, in the order of Tables I
+        and II (the rows those tables list).
     bell : list of BellRun
         Generic-path runs on the paper's bell path, without adaptation first.
     sharp : list of BellRun
@@ -176,6 +183,12 @@ class Reproduction:
         The paper's Tables I-III (:func:`load_reference`).
     overrides : dict
         Dotted scenario keys applied to every run (empty: the defaults).
+    pooled : list of LineTrial
+        The straight-line groups of every noise replicate, the first replicate's first
+        (``line`` itself when there is one): what the means pool (Tables III and V, the
+        discussion and the criteria).
+    seed : int
+        Base seed of the campaign.
     """
 
     quick: bool
@@ -186,6 +199,17 @@ class Reproduction:
     tables: dict[str, list[dict]] = field(repr=False)
     reference: dict[str, list[dict]] = field(repr=False)
     overrides: dict[str, object] = field(default_factory=dict)
+    pooled: list[LineTrial] = field(default_factory=list, repr=False)
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.pooled:
+            object.__setattr__(self, "pooled", list(self.line))
+
+    @property
+    def replicates(self) -> int:
+        """Noise replicates of the straight-line campaign."""
+        return max(1, len(self.pooled) // max(1, len(self.line)))
 
 
 def _line_groups(quick: bool) -> tuple[LineGroup, ...]:
@@ -199,7 +223,8 @@ def _line_groups(quick: bool) -> tuple[LineGroup, ...]:
 def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: int = 1,
                      overrides: Mapping[str, object] | None = None,
                      progress: Progress | None = None,
-                     threads: int | None = None) -> Reproduction:
+                     threads: int | None = None,
+                     replicates: int | None = None) -> Reproduction:
     """Simulate the Section 5 campaign and build its tables.
 
     Parameters
@@ -209,10 +234,16 @@ def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: in
         setting instead of three; every table is still produced.
     navigation : {"ideal", "ekf"}
         What guidance and control see (``[navigation] mode`` of every scenario). The
-        metrics are always computed from the TRUE trajectory.
+        metrics are computed from the TRUE trajectory
+        (:data:`~usvgnc.experiments.trials.TRIAL_BASIS`).
     seed : int
-        Base seed (straight-line group ``g`` uses ``seed + g``, the generic-path runs
+        Base seed (straight-line group ``g`` of noise replicate ``i`` uses
+        ``replicate_seed(seed, i) + g`` = ``seed + 10 i + g``, the generic-path runs
         ``seed + 100 + k``).
+    replicates : int, optional
+        Noise replicates of the straight-line campaign (>= 1): default
+        :data:`~usvgnc.experiments.trials.NOISE_REPLICATES` under the EKF, one in a quick
+        or noise-free (ideal) run, whose replicates would be identical.
     overrides : mapping, optional
         Dotted scenario keys applied to every run (e.g. a calibrated parameter set).
     progress : callable, optional
@@ -228,9 +259,17 @@ def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: in
         if progress is not None:
             progress(_STAGES[min(k, total - 1)], k, total)
 
+    if replicates is None:
+        replicates = NOISE_REPLICATES if navigation == "ekf" and not quick else 1
+    if replicates < 1:
+        raise ValueError(f"replicates must be at least 1, got {replicates}")
     step(0)
-    line = run_line_trials(_line_groups(quick), navigation=navigation, seed=seed,
-                           overrides=overrides, threads=threads)
+    pooled: list[LineTrial] = []
+    for i in range(replicates):
+        pooled += run_line_trials(_line_groups(quick), navigation=navigation,
+                                  seed=replicate_seed(seed, i), overrides=overrides,
+                                  threads=threads)
+    line = pooled[:len(_line_groups(quick))]
     step(1)
     n_runs = 1 if quick else 3
     specs = [("paper", a, i) for a in (False, True) for i in range(1, n_runs + 1)]
@@ -242,9 +281,9 @@ def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: in
                             threads=threads)
     step(3)
     reference = {name: load_reference(name) for name in REFERENCE_FILES}
-    tables = build_tables(line, bell, sharp, reference)
+    tables = build_tables(line, bell, sharp, reference, pooled)
     return Reproduction(quick, navigation, line, bell, sharp, tables, reference,
-                        dict(overrides or {}))
+                        dict(overrides or {}), pooled, seed)
 
 
 # ----------------------------------------------------------------------------- tables
@@ -277,15 +316,19 @@ def _mean(values) -> float:
 
 
 def _uturn_mean(trials: Sequence[LineTrial], psi_a: float, adaptation: bool, key: str) -> float:
-    for tr in trials:
-        if tr.group.psi_a_deg == psi_a and tr.group.adaptation == adaptation:
-            return _mean(m[key] for m in tr.rows if m["uturn"])
-    return math.nan
+    """Mean of ``key`` over the U-turns of every trial of the group (all replicates)."""
+    return _mean(m[key] for tr in trials
+                 if tr.group.psi_a_deg == psi_a and tr.group.adaptation == adaptation
+                 for m in tr.rows if m["uturn"])
 
 
 def build_tables(line: Sequence[LineTrial], bell: Sequence[BellRun],
-                 sharp: Sequence[BellRun], reference: Mapping[str, list]) -> dict:
-    """All the tables of the campaign (file name -> rows), see the module docstring."""
+                 sharp: Sequence[BellRun], reference: Mapping[str, list],
+                 pooled: Sequence[LineTrial] | None = None) -> dict:
+    """All the tables of the campaign (file name -> rows), see the module docstring:
+    Tables I-II list ``line``, the means pool ``pooled`` (every noise replicate; default
+    ``line``)."""
+    pooled = line if pooled is None else pooled
     no = [tr for tr in line if not tr.group.adaptation]
     yes = [tr for tr in line if tr.group.adaptation]
     tables: dict[str, list[dict]] = {
@@ -297,8 +340,8 @@ def build_tables(line: Sequence[LineTrial], bell: Sequence[BellRun],
         psi = _num(ref["psi_a_deg"])
         key = _TABLE3_METRIC_KEY[ref["metric"]]
         t3.append({"metric": ref["metric"], "psi_a_deg": psi,
-                   "no_adaptation": _uturn_mean(line, psi, False, key),
-                   "with_adaptation": _uturn_mean(line, psi, True, key)})
+                   "no_adaptation": _uturn_mean(pooled, psi, False, key),
+                   "with_adaptation": _uturn_mean(pooled, psi, True, key)})
     tables["table3_uturn_means.csv"] = t3
 
     runs = {a: [r for r in bell if r.adaptation == a] for a in (False, True)}
@@ -312,7 +355,7 @@ def build_tables(line: Sequence[LineTrial], bell: Sequence[BellRun],
         for k in range(n_rows)]
 
     def line_ss(adaptation: bool) -> float:
-        return _mean(m["A_ss_m"] for tr in line if tr.group.adaptation == adaptation
+        return _mean(m["A_ss_m"] for tr in pooled if tr.group.adaptation == adaptation
                      and tr.group.psi_a_deg in (30.0, 60.0) for m in tr.rows)
 
     tables["table5_steady_state_means.csv"] = [
@@ -535,7 +578,7 @@ def _line_values(rep: Reproduction, ph: Mapping[str, str]) -> dict[str, str]:
         "area60": _f(ar[60.0], 0), "area30": _f(ar[30.0], 0),
         "area60_sea": _f(ar_p[60.0], 0), "area30_sea": _f(ar_p[30.0], 0),
         "ninety": _then(_ninety(ph, t3, p3)),
-        "spread_sim": _f(_spread(rep.line, "L_perp_m")), "spread_sea": _f(s_paper),
+        "spread_sim": _f(_spread(rep.pooled, "L_perp_m")), "spread_sea": _f(s_paper),
         "noise": ph["noise_ekf" if ekf else "noise_ideal"],
         "overshoot_no": _f(os_[0]), "overshoot_yes": _f(os_[1]),
         "overshoot_no_sea": _f(os_p[0]), "overshoot_yes_sea": _f(os_p[1]),
@@ -544,9 +587,31 @@ def _line_values(rep: Reproduction, ph: Mapping[str, str]) -> dict[str, str]:
         "ass_yes": _f(t5["straight_line"]["with_adaptation"], 3),
         "ass_sea_min": _f(min(ss_paper)), "ass_sea_max": _f(max(ss_paper)),
         "ekf_band": _then(ph["ekf_band"] if ekf else ""),
+        "estimate": _estimate(rep, ph),
         "predictor": _predictor(rep, ph),
         "ninety_adaptation": _ninety_adaptation(rep, ph),
     }
+
+
+def estimated_line_steady_state(line: Sequence[LineTrial]) -> tuple[float, float]:
+    """Straight-line E{A_ss} (30 and 60 deg, no adaptation, with it) measured on the
+    navigation estimate of the same runs, as the logs at sea measured it: without the
+    estimation error the true track carries about the estimated one."""
+    def mean(adaptation: bool) -> float:
+        return _mean(
+            m["A_ss_m"] for tr in line
+            if tr.group.adaptation == adaptation and tr.group.psi_a_deg in (30.0, 60.0)
+            for m in reported_manoeuvres(
+                tr.group, line_trial_metrics(tr.columns, CROSS_TOL_M["ekf"], "estimate")))
+    return mean(False), mean(True)
+
+
+def _estimate(rep: Reproduction, ph: Mapping[str, str]) -> str:
+    """The sentence on the steady state measured on the estimate, under the EKF."""
+    if rep.navigation != "ekf":
+        return ""
+    no, yes = estimated_line_steady_state(rep.pooled)
+    return " " + fill(ph["estimate_ekf"], ass_est_no=_f(no, 3), ass_est_yes=_f(yes, 3))
 
 
 def _predictor(rep: Reproduction, ph: Mapping[str, str]) -> str:
@@ -561,7 +626,7 @@ def _predictor(rep: Reproduction, ph: Mapping[str, str]) -> str:
 
 def _ninety_adaptation(rep: Reproduction, ph: Mapping[str, str]) -> str:
     """The paragraph on the 90 deg trials with adaptation (a limit cycle in the paper)."""
-    rows = [m for tr in rep.line if tr.group.adaptation and tr.group.psi_a_deg == 90.0
+    rows = [m for tr in rep.pooled if tr.group.adaptation and tr.group.psi_a_deg == 90.0
             for m in tr.rows if m["uturn"]]
     if not rows:
         return ""
@@ -624,8 +689,8 @@ def fidelity_checks(rep: Reproduction) -> list[tuple[str, float, str, bool]]:
     out.append(("mean overshoot, 60 deg, with adaptation (m)", os_[1],
                 f"below the one without (paper {os_p[1]:.2f})",
                 bool(math.isfinite(os_[1]) and os_[1] < os_[0])))
-    ss = {(tr.group.psi_a_deg, tr.group.adaptation):
-          _mean(m["A_ss_m"] for m in tr.rows if m["uturn"]) for tr in rep.line}
+    ss = {(psi, adapt): _uturn_mean(rep.pooled, psi, adapt, "A_ss_m")
+          for psi in (30.0, 60.0, 90.0) for adapt in (False, True)}
     v = ss.get((90.0, True), math.nan)
     out.append(("steady A_ss, 90 deg with adaptation (m)", v, ">= 0.5 (a limit cycle)",
                 bool(v >= 0.5)))
@@ -696,10 +761,11 @@ def _incomplete(rep: Reproduction, ph: Mapping[str, str]) -> str:
 
     missing = [fill(ph["incomplete_line"], psi_a=f"{tr.group.psi_a_deg:.0f}",
                     adaptation=adaptation(tr.group.adaptation))
-               for tr in rep.line if not tr.complete]
+               for tr in rep.pooled if not tr.complete]
     missing += [fill(ph["incomplete_bell"], variant=r.variant, index=r.index,
                      adaptation=adaptation(r.adaptation))
                 for r in (*rep.bell, *rep.sharp) if not r.complete]
+    missing = list(dict.fromkeys(missing))  # a group short in several replicates: once
     return fill(ph["incomplete"], missing="; ".join(missing)) if missing else ""
 
 
@@ -714,6 +780,9 @@ def _header_values(rep: Reproduction, ph: Mapping[str, str]) -> dict[str, str]:
         "simulation_has": ph["simulation_ekf" if rep.navigation == "ekf" else
                              "simulation_ideal"],
         "incomplete": _incomplete(rep, ph),
+        "replicates": ("" if rep.replicates == 1 else " " + fill(
+            ph["replicates_many"], n=rep.replicates,
+            seeds=", ".join(str(replicate_seed(rep.seed, i)) for i in range(rep.replicates)))),
     }
 
 
@@ -808,9 +877,10 @@ def render_files(rep: Reproduction, progress: Progress | None = None) -> dict[st
 def reproduce(out_dir: str | os.PathLike, *, quick: bool = False,
               navigation: str = "ideal", seed: int = 1,
               overrides: Mapping[str, object] | None = None,
-              progress: Progress | None = None) -> Reproduction:
-    """Run the campaign, render every file, then write them all into ``out_dir``, all or
-    nothing (:func:`~usvgnc.experiments.single.publish_dir`).
+              progress: Progress | None = None,
+              replicates: int | None = None) -> Reproduction:
+    """Run the campaign (:func:`run_reproduction`), render every file, then write them all
+    into ``out_dir``, all or nothing (:func:`~usvgnc.experiments.single.publish_dir`).
 
     Raises
     ------
@@ -818,7 +888,7 @@ def reproduce(out_dir: str | os.PathLike, *, quick: bool = False,
         ``out_dir`` cannot be written (one line); nothing was changed there.
     """
     rep = run_reproduction(quick=quick, navigation=navigation, seed=seed,
-                           overrides=overrides, progress=progress)
+                           overrides=overrides, progress=progress, replicates=replicates)
     files = render_files(rep, progress)
     publish_dir(FsPath(out_dir), files, command="reproduce")
     if progress is not None:

@@ -10,12 +10,15 @@ Two kinds of trial (paper Sec. 5; SPEC 2.10):
   are not computed; at 30 and 90 deg all six are U-turns, since Table I gives U-turn
   values for tests 7 and 13), with adaptation seven U-turns at 60 and 30 deg and six at
   90 deg. Metrics per manoeuvre: :func:`usvgnc.metrics.maneuvers.maneuver_metrics` on the
-  TRUE positions.
+  positions of :data:`TRIAL_BASIS` (see there).
 - **Generic path** (Tables IV-V, Figs. 9-12): the bell-shaped path (``variant="paper"``,
   curvature peaks 0.045 / 0.047 1/m) driven alternately in opposite directions
   (``end = "reverse"``), approached at ``psi_a = 60`` deg, three runs with and three
   without adaptation from different initial conditions; and its sharper twin
   (``"sharp"``, 0.063 1/m). Metrics per leg: see :func:`generic_path_metrics`.
+
+Both runners measure the true motion by default (:data:`TRIAL_BASIS`, which says why);
+``basis="estimate"`` measures the navigation solution instead, as the logs at sea did.
 
 The runs of one call are simulated concurrently on a thread pool (:func:`simulate_batch`:
 the compiled closed loop of :func:`usvgnc.sim.simulate.simulate`, which releases the
@@ -51,6 +54,7 @@ from usvgnc.sim.scenario import Scenario, build_path, parse_scenario
 from usvgnc.sim.simulate import simulate
 
 __all__ = [
+    "BASES",
     "BELL_INITIAL_CONDITIONS",
     "CROSS_TOL_M",
     "GENERIC_KEYS",
@@ -58,7 +62,9 @@ __all__ = [
     "LINE_HEADING_RAD",
     "LINE_ORIGIN",
     "LINE_POINTS",
+    "NOISE_REPLICATES",
     "PAPER_LINE_GROUPS",
+    "TRIAL_BASIS",
     "BellRun",
     "LineGroup",
     "LineTrial",
@@ -67,7 +73,10 @@ __all__ = [
     "leg_metrics",
     "line_scenario",
     "line_trial_metrics",
+    "measured_columns",
     "oscillates",
+    "replicate_seed",
+    "reported_manoeuvres",
     "run_bell_trials",
     "run_line_trials",
     "simulate_batch",
@@ -114,14 +123,49 @@ SMOOTH_SAMPLES = 30
 
 CROSS_TOL_M = {"ideal": 0.05, "ekf": 0.5}
 """``cross_tol`` of the segmentation (:func:`usvgnc.metrics.maneuvers.segment_maneuvers`)
-per navigation mode: the distance from the line (true positions) at which the approach
-counts as the crossing ``T``. The tanh-shaped approach of eq. 7 is asymptotic: in a
-noise-free run a few centimetres stand in for the crossing that sensor noise produces at
-sea; with the EKF in the loop the vehicle settles about the line *as estimated*, offset
-from the true line by the slowly varying estimation error (tens of centimetres with
-1 m GPS noise), so the true crossing can come late or never and half a metre is used.
-The U-turn extents do not depend on it (their maxima come long before ``T``); the area
-loses the thin tail of the approach (a few m² out of hundreds)."""
+per navigation mode: the distance from the line at which the approach counts as the
+crossing ``T``. The tanh-shaped approach of eq. 7 is asymptotic: in a noise-free run a
+few centimetres stand in for the crossing that sensor noise produces at sea. With the EKF
+in the loop the measured cross-track error carries the navigation noise (the estimate's
+jitter at each GPS fix; on the true positions, the slowly varying estimation error of
+tens of centimetres with 1 m GPS noise, about which the vehicle settles), so the crossing
+can come late or never and half a metre is used. The U-turn extents do not depend on it
+(their maxima come long before ``T``); the area loses the thin tail of the approach (a few
+m² out of hundreds)."""
+
+BASES = ("estimate", "true")
+"""What the trial metrics are measured on: ``"estimate"``, the navigation solution
+guidance steered by (``x_hat``, ``y_hat``, ``y1_hat``; with ideal navigation that is the
+true state), or ``"true"``, the simulated motion."""
+
+TRIAL_BASIS = "true"
+"""The basis of the runners' metrics, and so of the fit and the acceptance criteria of
+docs/fidelity.md: the true motion. The paper's own numbers are, strictly, the estimate's:
+at sea the boat's navigation system was the only record of its motion (the paper plots
+the "estimated and desired paths", Fig. 10, and estimated navigation variables, Figs.
+11-12). On the true positions, most of the simulated straight-line A_ss is the estimation
+error itself (with 1 m GPS noise the true track wanders 0.1-0.2 m about the estimated one,
+which the control holds within a few centimetres); on the estimate it is not there. The
+fit measured on the estimate matches every straight-line A_ss of Tables I-II but misses
+Table III (the U-turn area at 30 deg with adaptation by 38 %) and the 60 deg overshoot
+comes out at the low end of its band (docs/fidelity.md), so the true basis stays, and
+``usvgnc reproduce`` reports the straight-line steady state on the estimate as well."""
+
+
+NOISE_REPLICATES = 3
+"""Noise replicates of the straight-line campaign under the EKF, in the fit
+(:mod:`usvgnc.experiments.fidelity`) and in ``usvgnc reproduce``: one noise realisation
+moves a group's mean A_ss by up to 0.15 m and its mean overshoot by 0.3 m (about the
+width of the acceptance bands), so the model's prediction of a table mean is the mean
+over replicates. Replicate ``i`` of base seed ``b`` has seed :func:`replicate_seed`."""
+
+
+def replicate_seed(seed: int, replicate: int) -> int:
+    """Base seed of noise replicate ``replicate`` (from 0) of a campaign with base seed
+    ``seed``: ``seed + 10 replicate``, so that the groups of one replicate (seeds
+    ``base + g``, six of them) never share a seed with another's."""
+    return seed + 10 * replicate
+
 
 DT = 0.1
 """Integration step (s)."""
@@ -318,9 +362,28 @@ def oscillates(y1: np.ndarray, band_m: float = OSCILLATING_BAND_M,
     return bool(hi - lo > band_m and crossings >= 2)
 
 
+def measured_columns(columns: Mapping[str, np.ndarray], basis: str = "true"
+                     ) -> Mapping[str, np.ndarray]:
+    """``columns`` with ``x``, ``y`` and ``y1`` taken from ``basis`` (:data:`BASES`).
+
+    ``"estimate"`` puts ``x_hat``, ``y_hat`` and ``y1_hat`` in their place when the run
+    has them (EKF navigation); a run without them (ideal navigation) is steered by its
+    true state, which is then also its estimate, and comes back unchanged.
+    """
+    if basis not in BASES:
+        raise ValueError(f"basis must be one of {', '.join(BASES)} (got {basis!r})")
+    if basis == "true" or "x_hat" not in columns:
+        return columns
+    out = dict(columns)
+    out["x"], out["y"], out["y1"] = columns["x_hat"], columns["y_hat"], columns["y1_hat"]
+    return out
+
+
 def line_trial_metrics(columns: Mapping[str, np.ndarray],
-                       cross_tol: float = CROSS_TOL_M["ideal"]) -> list[dict]:
-    """Per-manoeuvre metrics of a simulated line-inversion run, from the TRUE positions.
+                       cross_tol: float = CROSS_TOL_M["ideal"], basis: str = "true"
+                       ) -> list[dict]:
+    """Per-manoeuvre metrics of a simulated line-inversion run, on the positions of
+    ``basis`` (:func:`measured_columns`).
 
     The inversions are the samples at which the mission's inversion counter steps,
     ``np.flatnonzero(np.diff(inversions)) + 1``; the first manoeuvre is the initial
@@ -329,6 +392,7 @@ def line_trial_metrics(columns: Mapping[str, np.ndarray],
     is a limit cycle, see :func:`oscillates`: its overshoot is then NaN, "not measured").
     ``cross_tol`` (m): see :data:`CROSS_TOL_M`.
     """
+    columns = measured_columns(columns, basis)
     t = columns["t"]
     inv = np.flatnonzero(np.diff(columns["inversions"])) + 1
     rows = maneuver_metrics(t, columns["x"], columns["y"], LINE_ORIGIN, LINE_HEADING_RAD,
@@ -386,12 +450,21 @@ def _nan_row(uturn: bool) -> dict:
     return row
 
 
+def reported_manoeuvres(group: LineGroup, maneuvers: Sequence[dict]) -> list[dict]:
+    """The manoeuvres of a run (:func:`line_trial_metrics`) that ``group`` reports: the
+    U-turns, the initial approach first where ``group.report_approach``, at most
+    ``group.rows`` of them."""
+    picked = maneuvers if group.report_approach else maneuvers[1:]
+    return list(picked[:group.rows])
+
+
 def run_line_trials(groups: Sequence[LineGroup] = PAPER_LINE_GROUPS, *,
                     navigation: str = "ideal", seed: int = 1,
                     overrides: Mapping[str, object] | None = None,
-                    steady_s: float = STEADY_S, threads: int | None = None
-                    ) -> list[LineTrial]:
-    """Simulate every group (one run each, concurrently) and measure its manoeuvres.
+                    steady_s: float = STEADY_S, threads: int | None = None,
+                    basis: str = TRIAL_BASIS) -> list[LineTrial]:
+    """Simulate every group (one run each, concurrently) and measure its manoeuvres on
+    ``basis`` (:data:`BASES`).
 
     Group ``g`` runs with seed ``seed + g`` (which matters with ``navigation = "ekf"``).
     """
@@ -402,10 +475,9 @@ def run_line_trials(groups: Sequence[LineGroup] = PAPER_LINE_GROUPS, *,
                  for i, g in enumerate(groups)]
     trials = []
     for g, cols in zip(groups, simulate_batch(scenarios, threads), strict=True):
-        mans = line_trial_metrics(cols, CROSS_TOL_M[navigation])
+        mans = line_trial_metrics(cols, CROSS_TOL_M[navigation], basis)
         done = len(mans) - 1
-        picked = mans[1:] if not g.report_approach else mans
-        picked = picked[:g.rows]
+        picked = reported_manoeuvres(g, mans)
         rows = [*picked, *(_nan_row(True) for _ in range(g.rows - len(picked)))]
         trials.append(LineTrial(g, rows, mans, cols, done >= g.uturns))
     return trials
@@ -428,8 +500,9 @@ GENERIC_KEYS = (
 
 
 def leg_metrics(columns: Mapping[str, np.ndarray],
-                cross_tol: float = CROSS_TOL_M["ideal"]) -> list[dict]:
-    """Per-leg metrics of a run on a generic path driven in alternate directions.
+                cross_tol: float = CROSS_TOL_M["ideal"], basis: str = "true") -> list[dict]:
+    """Per-leg metrics of a run on a generic path driven in alternate directions, with
+    ``y1`` of ``basis`` (:func:`measured_columns`).
 
     Each leg (the simulator's ``leg`` column) starts at ``E``: the start of the run for
     leg 1 (the approach), the instant the target restarts at the far end for the others
@@ -456,6 +529,7 @@ def leg_metrics(columns: Mapping[str, np.ndarray],
     - ``overshoot_m``: :func:`~usvgnc.metrics.maneuvers.overshoot` over ``[T, S)``,
       "when retracking the desired path in the opposite direction"; NaN for leg 1.
     """
+    columns = measured_columns(columns, basis)
     t = columns["t"]
     y1 = columns["y1"]
     s = columns["s"]
@@ -573,8 +647,10 @@ class BellRun:
 def run_bell_trials(specs: Sequence[tuple[str, bool, int]], *, navigation: str = "ideal",
                     seed: int = 101, legs: int = BELL_LEGS,
                     overrides: Mapping[str, object] | None = None,
-                    threads: int | None = None) -> list[BellRun]:
-    """Simulate generic-path runs ``(variant, adaptation, index)`` concurrently.
+                    threads: int | None = None, basis: str = TRIAL_BASIS
+                    ) -> list[BellRun]:
+    """Simulate generic-path runs ``(variant, adaptation, index)`` concurrently, measured
+    on ``basis`` (:data:`BASES`).
 
     Run ``index`` (from 1) starts from ``BELL_INITIAL_CONDITIONS[(index - 1) % 3]``; run
     ``k`` of the list has seed ``seed + k``.
@@ -589,7 +665,7 @@ def run_bell_trials(specs: Sequence[tuple[str, bool, int]], *, navigation: str =
     runs = []
     for (v, a, i), sc, cols in zip(specs, scenarios, simulate_batch(scenarios, threads),
                                    strict=True):
-        per_leg = leg_metrics(cols, CROSS_TOL_M[navigation])
+        per_leg = leg_metrics(cols, CROSS_TOL_M[navigation], basis)
         done = cols["leg"].size > 0 and int(cols["leg"][-1]) >= legs and \
             cols["t"][-1] < sc.simulation.duration - 1.0
         runs.append(BellRun(v, a, i, generic_path_metrics(per_leg, cols), per_leg, cols,
