@@ -500,8 +500,8 @@ def calibration_markdown(cal: Calibration, check: Mapping | None = None) -> str:
     if check:
         lines += ["## The fitted set in the full campaign (EKF navigation)", "",
                   "`usvgnc.experiments.reproduce.run_reproduction(navigation=\"ekf\", "
-                  "overrides=<fitted>)` against the hand-chosen set, Table III means and "
-                  "the generic-path predictions (not fitted):", "",
+                  "overrides=<fitted>, replicates=1)` against the hand-chosen set, Table III "
+                  "means and the generic-path predictions (not fitted):", "",
                   "| quantity | paper | hand-chosen | fitted |", "|---|---|---|---|"]
         for label, paper, d, f in check["rows"]:
             lines.append(f"| {label} | {paper} | {_f(d)} | {_f(f)} |")
@@ -566,7 +566,8 @@ def campaign_check(cal: Calibration, navigation: str = "ekf") -> dict:
     """Table III means and generic-path predictions with the default and the fitted set."""
     from usvgnc.experiments.reproduce import run_reproduction
 
-    reps = {name: run_reproduction(navigation=navigation, overrides=over)
+    # One noise replicate, the campaign docs/calibration.md was written from.
+    reps = {name: run_reproduction(navigation=navigation, overrides=over, replicates=1)
             for name, over in (("default", HAND_CHOSEN), ("fitted", cal.values))}
     p3 = {(r["metric"], _num(r["psi_a_deg"])): r
           for r in load_reference(REFERENCE_FILES[2])}
