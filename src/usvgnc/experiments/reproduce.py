@@ -29,7 +29,10 @@ Table conventions (the paper's; Sec. 5):
 - Table I rows: at 60 deg the initial approach (test 1, U-turn values not computed) and
   five U-turns; six U-turns at 30 and 90 deg. Table II: seven U-turns at 60 and 30 deg,
   six at 90 deg. Rows carry the paper's test numbers ``n``, so that the simulated row
-  ``n`` sits next to the paper's.
+  ``n`` sits next to the paper's. Under the EKF they are the first of
+  :data:`~usvgnc.experiments.trials.NOISE_REPLICATES` noise replicates of the campaign;
+  every mean (Tables III and V, the discussion, :func:`fidelity_checks`) pools the
+  manoeuvres of all of them.
 - Table III: means over the U-turns of each group; the overshoot mean at 60 deg, as the
   paper ("the analysis is limited to the case of psi_a = 60 deg").
 - Overshoot is left empty where the steady state is a limit cycle (the paper's 90 deg
