@@ -366,9 +366,10 @@ def measured_columns(columns: Mapping[str, np.ndarray], basis: str = "true"
                      ) -> Mapping[str, np.ndarray]:
     """``columns`` with ``x``, ``y`` and ``y1`` taken from ``basis`` (:data:`BASES`).
 
-    ``"estimate"`` puts ``x_hat``, ``y_hat`` and ``y1_hat`` in their place when the run
-    has them (EKF navigation); a run without them (ideal navigation) is steered by its
-    true state, which is then also its estimate, and comes back unchanged.
+    ``"estimate"`` puts ``x_hat``, ``y_hat`` and ``y1_hat`` in their place. With ideal
+    navigation those columns are the true state (what guidance saw), so both bases give
+    the same metrics; columns without them (e.g. a log that has only the true track)
+    come back unchanged.
     """
     if basis not in BASES:
         raise ValueError(f"basis must be one of {', '.join(BASES)} (got {basis!r})")
