@@ -109,10 +109,11 @@ def test_the_estimate_basis_measures_the_navigation_solution_not_the_boat():
     assert on_estimate[turn]["A_ss_m"] == pytest.approx(reference[turn]["A_ss_m"], abs=1e-12)
     assert reference[turn]["A_ss_m"] < 0.05
     assert on_truth[turn]["A_ss_m"] == pytest.approx(0.4, abs=0.05)
-    # Without estimate columns (a run steered by its true state) both bases agree.
+    # With ideal navigation the estimate is the true state: both bases agree.
+    assert line_trial_metrics(cols, basis="estimate") == line_trial_metrics(cols)
     bare = {k: v for k, v in cols.items() if not k.endswith("_hat")}
-    assert measured_columns(bare, "estimate") is bare
-    assert line_trial_metrics(bare, basis="estimate") == line_trial_metrics(bare)
+    with pytest.raises(ValueError, match="x_hat, y_hat, y1_hat"):
+        measured_columns(bare, "estimate")
     with pytest.raises(ValueError, match="basis"):
         measured_columns(cols, "gps")
 

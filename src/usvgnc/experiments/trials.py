@@ -368,13 +368,16 @@ def measured_columns(columns: Mapping[str, np.ndarray], basis: str = "true"
 
     ``"estimate"`` puts ``x_hat``, ``y_hat`` and ``y1_hat`` in their place. With ideal
     navigation those columns are the true state (what guidance saw), so both bases give
-    the same metrics; columns without them (e.g. a log that has only the true track)
-    come back unchanged.
+    the same metrics. Raises ValueError for an unknown basis, or for ``"estimate"`` on
+    columns without the estimate.
     """
     if basis not in BASES:
         raise ValueError(f"basis must be one of {', '.join(BASES)} (got {basis!r})")
-    if basis == "true" or "x_hat" not in columns:
+    if basis == "true":
         return columns
+    missing = [k for k in ("x_hat", "y_hat", "y1_hat") if k not in columns]
+    if missing:
+        raise ValueError(f"basis 'estimate' needs the columns {', '.join(missing)}")
     out = dict(columns)
     out["x"], out["y"], out["y1"] = columns["x_hat"], columns["y_hat"], columns["y1_hat"]
     return out
