@@ -92,8 +92,7 @@ from usvgnc.experiments.trials import (
     NOISE_REPLICATES,
     PAPER_LINE_GROUPS,
     LineGroup,
-    replicate_seed,
-    run_line_trials,
+    run_line_replicates,
 )
 from usvgnc.metrics.maneuvers import E_MIN_DEFAULT_M, K_DEFAULT
 
@@ -326,15 +325,14 @@ def group_statistics(overrides: Mapping[str, object], *, navigation: str = "ekf"
     """Per group, over the U-turns of every replicate: the mean L_par, L_perp, A_U-turn,
     overshoot (U-turns not in a limit cycle), A_ss (every manoeuvre reported), the
     fraction of U-turns in a limit cycle; keyed ``(metric, psi_a_deg, adaptation)``.
-    Replicate ``i`` runs with seeds ``replicate_seed(1, i) + g`` (``1 + 10 i + g``)."""
+    Replicate ``i`` runs with seeds ``1 + 10 i + g``
+    (:func:`~usvgnc.experiments.trials.run_line_replicates`)."""
     pooled: dict = {}
-    for i in range(replicates):
-        trials = run_line_trials(_groups(uturns), navigation=navigation,
-                                 seed=replicate_seed(1, i),
-                                 overrides=overrides, threads=threads)
-        for tr in trials:
-            key = (tr.group.psi_a_deg, tr.group.adaptation)
-            pooled.setdefault(key, []).extend(m for m in tr.rows if m["uturn"])
+    for tr in run_line_replicates(_groups(uturns), replicates=replicates, seed=1,
+                                  navigation=navigation, overrides=overrides,
+                                  threads=threads):
+        key = (tr.group.psi_a_deg, tr.group.adaptation)
+        pooled.setdefault(key, []).extend(m for m in tr.rows if m["uturn"])
     out = {}
     for (psi, adapt), rows in pooled.items():
         for metric in ("L_par_m", "L_perp_m", "A_uturn_m2", "overshoot_m", "A_ss_m"):

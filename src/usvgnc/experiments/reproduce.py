@@ -71,7 +71,7 @@ from usvgnc.experiments.trials import (
     replicate_seed,
     reported_manoeuvres,
     run_bell_trials,
-    run_line_trials,
+    run_line_replicates,
 )
 
 __all__ = [
@@ -264,14 +264,9 @@ def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: in
 
     if replicates is None:
         replicates = NOISE_REPLICATES if navigation == "ekf" and not quick else 1
-    if replicates < 1:
-        raise ValueError(f"replicates must be at least 1, got {replicates}")
     step(0)
-    pooled: list[LineTrial] = []
-    for i in range(replicates):
-        pooled += run_line_trials(_line_groups(quick), navigation=navigation,
-                                  seed=replicate_seed(seed, i), overrides=overrides,
-                                  threads=threads)
+    pooled = run_line_replicates(_line_groups(quick), replicates=replicates, seed=seed,
+                                 navigation=navigation, overrides=overrides, threads=threads)
     line = pooled[:len(_line_groups(quick))]
     step(1)
     n_runs = 1 if quick else 3

@@ -78,6 +78,7 @@ __all__ = [
     "replicate_seed",
     "reported_manoeuvres",
     "run_bell_trials",
+    "run_line_replicates",
     "run_line_trials",
     "simulate_batch",
 ]
@@ -485,6 +486,19 @@ def run_line_trials(groups: Sequence[LineGroup] = PAPER_LINE_GROUPS, *,
         rows = [*picked, *(_nan_row(True) for _ in range(g.rows - len(picked)))]
         trials.append(LineTrial(g, rows, mans, cols, done >= g.uturns))
     return trials
+
+
+def run_line_replicates(groups: Sequence[LineGroup] = PAPER_LINE_GROUPS, *,
+                        replicates: int = NOISE_REPLICATES, seed: int = 1,
+                        **options) -> list[LineTrial]:
+    """:func:`run_line_trials` for each of ``replicates`` noise replicates, replicate ``i``
+    with base seed :func:`replicate_seed` ``(seed, i)``; the trials of every replicate in
+    one list, replicate 0's first (``options``: the other arguments of
+    :func:`run_line_trials`)."""
+    if replicates < 1:
+        raise ValueError(f"replicates must be at least 1, got {replicates}")
+    return [tr for i in range(replicates)
+            for tr in run_line_trials(groups, seed=replicate_seed(seed, i), **options)]
 
 
 # ----------------------------------------------------------------------------- generic path
