@@ -265,9 +265,10 @@ def run_reproduction(*, quick: bool = False, navigation: str = "ideal", seed: in
     if replicates is None:
         replicates = NOISE_REPLICATES if navigation == "ekf" and not quick else 1
     step(0)
-    pooled = run_line_replicates(_line_groups(quick), replicates=replicates, seed=seed,
+    groups = _line_groups(quick)
+    pooled = run_line_replicates(groups, replicates=replicates, seed=seed,
                                  navigation=navigation, overrides=overrides, threads=threads)
-    line = pooled[:len(_line_groups(quick))]
+    line = pooled[:len(groups)]
     step(1)
     n_runs = 1 if quick else 3
     specs = [("paper", a, i) for a in (False, True) for i in range(1, n_runs + 1)]
